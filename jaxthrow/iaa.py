@@ -1,0 +1,203 @@
+"""Induced acceleration analysis and the decomposition of the velocity-dependent torque (Hirashima 2008,
+Eqs. 4-7), one frame each (no batch axis; ``vmap`` over frames).
+
+Seed convention ``M(q) qdd = tau + V(q, qd) + g(q)`` (:mod:`jaxthrow.dynamics`). Every solve with ``M`` is
+one Cholesky factorization shared by all right-hand sides; ``M^-1`` is never formed.
+
+The decomposition groups the model's 1-DOF joints into anatomical segments and joints: the massive bodies
+(those carrying a :class:`~jaxthrow.model.Segment`) of a serial chain, in chain order, are segments
+``0 .. n-1``; anatomical joint ``i`` is the run of 1-DOF joints from segment ``i-1``'s body (the base for
+``i = 0``) to segment ``i``'s body. Segments that share a body (the hand and the ball) are one segment: their
+total mass, centre of mass and inertia about it. For the 13-DOF model: trunk (with the trunk's 3
+translations and 3 rotations as joint 0), upper arm (shoulder), forearm (elbow), hand + ball (wrist).
+
+All vectors in world axes. For segment i (body ``b_i``): angular velocity ``w_i``, centre of mass ``x_i``,
+mass ``m_i``, inertia ``I_i`` about ``x_i``; ``O_i`` the origin of ``b_i`` (the joint centre),
+``L_i = O_{i+1} - O_i``, ``Lg_i = x_i - O_i``; ``s_k`` the world axis of DOF k. With qdd = 0,
+
+    A_i  = sum_{k in joint i, revolute} w_parent(k) x s_k qd_k      (the joint frame turning)
+    B_i  = w_i x (w_i x L_i),  Bg_i = w_i x (w_i x Lg_i),  C_i = w_i x (I_i w_i)
+
+and, with ``Jw_j, Jv_j (3, nq)`` the angular and centre-of-mass Jacobians of segment j,
+
+    V_Ci  = -Jw_i^T C_i
+    V_Bgi = -m_i Jv_i^T Bg_i
+    V_Bi  = -sum_{j>i} m_j Jv_j^T B_i
+    V_Ai  = -sum_{j>=i} [Jw_j^T I_j A_i + m_j Jv_j^T (A_i x (x_j - O_i))]
+    V     =  sum_i (V_Ai + V_Bi + V_Bgi + V_Ci)
+
+because segment j's velocity-product angular acceleration is ``sum_{i<=j} A_i`` and that of its centre of
+mass ``sum_{k<j} (alpha_k x L_k + B_k) + alpha_j x Lg_j + Bg_j``. This holds exactly when each ``L_i`` is
+fixed in body ``b_i``: so prismatic DOFs are allowed only before the first revolute DOF (world-fixed axes,
+like the trunk's translations, which then contribute nothing), and within an anatomical joint the DOFs after
+its first revolute one must have zero ``joint_position`` (the axes of the joint meet at its centre; checked
+at run time with ``eqx.error_if``).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.linalg import cho_factor, cho_solve
+
+from . import spatial as sp
+from .dynamics import _bias, _crba
+from .kinematics import BaseMotion, ancestor_matrix, check_vector, outward
+from .kinematics import frame as world_frame
+from .model import PRISMATIC, Model
+
+VELOCITY_COMPONENT_NAMES = (
+    "A0", "A1", "A2", "A3", "B0", "B1", "B2", "Bg0", "Bg1", "Bg2", "Bg3", "C0", "C1", "C2", "C3",
+)  # fmt: skip
+
+
+def source_names(model: Model) -> tuple[str, ...]:
+    """Names of the columns of :func:`induced_accelerations`: ``model.dof_names + ("V", "g")``."""
+    return tuple(model.dof_names) + ("V", "g")
+
+
+def induced_accelerations(model: Model, q, qd, tau, base: BaseMotion | None = None):
+    """Accelerations induced by each source, ``(nq, nq + 2)`` (Eqs. 4-5).
+
+    Column ``i < nq`` is ``M^-1 e_i tau_i`` (generalized force i), column ``nq`` is ``M^-1 V`` and column
+    ``nq + 1`` is ``M^-1 g``; the columns sum to ``forward_dynamics(model, q, qd, tau)``. ``q, qd, tau (nq,)``
+    one frame; column names in :func:`source_names`.
+    """
+    fn = "induced_accelerations"
+    q, qd, tau = (check_vector(fn, a, x, model.nq) for a, x in (("q", q), ("qd", qd), ("tau", tau)))
+    fr = world_frame(model, q, base)
+    V, g = _bias(model, fr, qd, base)
+    rhs = jnp.concatenate([jnp.diag(tau), V[:, None], g[:, None]], axis=1)
+    return cho_solve(cho_factor(_crba(model, fr)), rhs)
+
+
+def velocity_component_names(model: Model) -> tuple[str, ...]:
+    """Row names of :func:`velocity_components` for ``model``: ``A0.., B0..B{n-2}, Bg0.., C0..`` for n
+    segments (:data:`VELOCITY_COMPONENT_NAMES` for the 13-DOF model's 4)."""
+    n = len(_segment_bodies(model, "velocity_component_names"))
+    return tuple(f"{c}{i}" for c, m in (("A", n), ("B", n - 1), ("Bg", n), ("C", n)) for i in range(m))
+
+
+def velocity_components(model: Model, q, qd):
+    """The generalized forces ``V_Ai, V_Bi, V_Bgi, V_Ci`` of Eqs. 6-7 (module docstring), ``(4n - 1, nq)``
+    for n segments, rows in :func:`velocity_component_names` order (``(15, nq)`` in
+    :data:`VELOCITY_COMPONENT_NAMES` order for the 13-DOF model); they sum over the rows to
+    ``V = -rnea(q, qd, 0)`` without gravity (fixed base). ``q, qd (nq,)`` one frame. Segments on one body
+    count as one: the 13-DOF model's hand segment (row index 3) is the hand together with the ball, their total
+    mass, centre of mass and inertia about it (ball released: its mass 0).
+
+    Raises ``ValueError`` for a branching tree, a model without segments or with DOFs beyond the last
+    segment's body, and a prismatic DOF after a revolute one; at run time (``eqx.error_if``) where the axes
+    of an anatomical joint do not meet (module docstring).
+    """
+    fn = "velocity_components"
+    bodies = _segment_bodies(model, fn)
+    q, qd = check_vector(fn, "q", q, model.nq), check_vector(fn, "qd", qd, model.nq)
+    fr = world_frame(model, q)
+    b = np.array(bodies)
+    ns = len(b)
+
+    # Segment kinematics and inertia (segments sharing a body combined by body_inertias), world axes.
+    u = fr.Sw * qd[:, None]  # s_k qd_k (zero for a prismatic DOF)
+    wk = outward(model, u)  # angular velocity of every body
+    wpar = jnp.concatenate([jnp.zeros((1, 3)), wk[:-1]])  # of each DOF's parent (the base at rest)
+    mb, hb, Iob = model.body_inertias()
+    m, R, O, w = mb[b], fr.R[b], fr.p[b], wk[b]
+    c = hb[b] / jnp.where(m > 0, m, 1.0)[:, None]
+    Sc = sp.skew(c)
+    I = sp.matmul(sp.matmul(R, Iob[b] + m[:, None, None] * sp.matmul(Sc, Sc)), jnp.swapaxes(R, -1, -2))
+    x = O + sp.matvec(R, c)
+
+    # The kinematic vectors of Eq. 7.
+    joint_of = np.eye(ns)[np.searchsorted(b, np.arange(model.nq))].T  # (ns, nq): DOF k in joint i
+    A = jnp.tensordot(joint_of, sp.cross(wpar, u), axes=1)
+    L = O[1:] - O[:-1]
+    B = sp.cross(w[:-1], sp.cross(w[:-1], L))
+    Bg = sp.cross(w, sp.cross(w, x - O))
+    C = sp.cross(w, sp.matvec(I, w))
+
+    # Each component as a wrench on every segment j, rows (component, j): force f at x_j, moment n about the
+    # world origin; generalized forces Jw_j^T n + Jv_j^T f = sum over the DOFs k that move j of Sw_k.n + Sv_k.f.
+    eye = np.eye(ns)[..., None]
+    on = np.triu(np.ones((ns, ns)))[..., None]  # j >= i
+    fA = on * m[None, :, None] * sp.cross(A[:, None], x[None] - O[:, None])
+    nA = on * sp.matvec(I[None], A[:, None])
+    fB = (on - eye)[:-1] * m[None, :, None] * B[:, None]
+    fBg = eye * (m[:, None] * Bg)[:, None]
+    f = jnp.concatenate([fA, fB, fBg, jnp.zeros((ns, ns, 3))])
+    n = jnp.concatenate([nA, jnp.zeros((2 * ns - 1, ns, 3)), eye * C[:, None]]) + sp.cross(x[None], f)
+    P = ancestor_matrix(model)[b]  # (ns, nq): DOF k moves segment j
+    V = -jnp.einsum("jk,rjk->rk", P, n @ fr.Sw.T + f @ fr.Sv.T)
+    return _check_offsets(model, bodies, V)
+
+
+def component_accelerations(model: Model, q, qd):
+    """``M^-1 V_c`` for each row of :func:`velocity_components`, ``(4n - 1, nq)`` (one Cholesky factorization);
+    the rows sum to the ``V`` column of :func:`induced_accelerations`."""
+    vc = velocity_components(model, q, qd)
+    return cho_solve(cho_factor(_crba(model, world_frame(model, q))), vc.T).T
+
+
+def _segment_bodies(model: Model, fn: str) -> tuple[int, ...]:
+    """The bodies that carry segments, in chain order; ``ValueError`` where the decomposition is undefined."""
+    if model.parents != tuple(range(-1, model.nq - 1)):
+        k = next(i for i, p in enumerate(model.parents) if p != i - 1)
+        raise ValueError(
+            f"{fn}: the model is a branching tree (joint {model.dof_names[k]!r} hangs from "
+            f"{'the base' if model.parents[k] < 0 else repr(model.dof_names[model.parents[k]])}, not from the "
+            "joint before it); the decomposition needs a serial chain of segments"
+        )
+    if not model.segment_body:
+        raise ValueError(f"{fn}: the model has no segments")
+    bodies = tuple(sorted(set(model.segment_body)))
+    if bodies[-1] != model.nq - 1:
+        raise ValueError(
+            f"{fn}: joints after {model.dof_names[bodies[-1]]!r} move no segment (the chain must end on a "
+            "segment's body)"
+        )
+    revolute = np.cumsum([t != PRISMATIC for t in model.joint_types])
+    bad = [n for n, t, r in zip(model.dof_names, model.joint_types, revolute) if t == PRISMATIC and r > 0]
+    if bad:
+        raise ValueError(
+            f"{fn}: prismatic joint {bad[0]!r} follows a revolute one; the decomposition allows prismatic "
+            "DOFs only before the first revolute DOF (world-fixed axes)"
+        )
+    return bodies
+
+
+def _check_offsets(model: Model, bodies, x):
+    """Run-time check that the axes of each anatomical joint meet at its centre (see the module docstring)."""
+    start = (0,) + tuple(k + 1 for k in bodies[:-1])
+    after_first = []
+    for s, e in zip(start, bodies):
+        rev = [k for k in range(s, e + 1) if model.joint_types[k] != PRISMATIC]
+        after_first += rev[1:]
+    if not after_first:
+        return x
+    off = jnp.abs(model.joint_position[np.array(after_first)]).max()
+    return eqx.error_if(
+        x,
+        off > 0.0,
+        "velocity_components: a DOF after the first revolute DOF of an anatomical joint has a nonzero "
+        "joint_position; the decomposition needs each joint's axes to meet at its centre",
+    )
+
+
+def induced_and_component_accelerations(model: Model, q, qd, tau):
+    """:func:`induced_accelerations`, :func:`velocity_components` and :func:`component_accelerations` of one
+    frame together, ``(nq, nq + 2)``, ``(4n - 1, nq)``, ``(4n - 1, nq)``, with one factorization and one solve
+    for all ``nq + 2 + 4n - 1`` right-hand sides (fixed base).
+
+    Under ``vmap``, one batched LAPACK call instead of several independent ones: with jax 0.10.2 on the CPU,
+    two independent batched Cholesky solves in one executable can deadlock (seen here: 0 % CPU, waiting
+    forever); they are also slower.
+    """
+    fn = "induced_and_component_accelerations"
+    q, qd, tau = (check_vector(fn, a, x, model.nq) for a, x in (("q", q), ("qd", qd), ("tau", tau)))
+    fr = world_frame(model, q)
+    V, g = _bias(model, fr, qd, None)
+    vc = velocity_components(model, q, qd)
+    rhs = jnp.concatenate([jnp.diag(tau), V[:, None], g[:, None], vc.T], axis=1)
+    x = cho_solve(cho_factor(_crba(model, fr)), rhs)
+    return x[:, : model.nq + 2], vc, x[:, model.nq + 2 :].T
