@@ -130,10 +130,11 @@ class ResidualAnalysis(NamedTuple):
 
 
 def residual_cutoff(x, fs: float, fc_grid=None, order: int = DEFAULT_ORDER, fit_from: float | None = None):
-    """Cutoff of :func:`filtfilt` for one coordinate ``x (T,)`` by Winter's residual analysis
-    (Winter 2009, Biomechanics and Motor Control of Human Movement, Sec. 3.4.4.3).
+    """Cutoff of :func:`filtfilt` for one coordinate ``x (T,)``, or one for the coordinates of ``x (T, ...)``
+    together (e.g. a marker's ``(T, 3)``, as Hirashima et al. chose one cutoff per marker), by Winter's
+    residual analysis (Winter 2009, Biomechanics and Motor Control of Human Movement, Sec. 3.4.4.3).
 
-    ``R(fc) = sqrt(mean_t (x_t - filtfilt(x, fc)_t)^2)`` on ``fc_grid`` (Hz, increasing, below
+    ``R(fc) = sqrt(mean_t,j (x_tj - filtfilt(x, fc)_tj)^2)`` (mean over time and coordinates) on ``fc_grid`` (Hz, increasing, below
     ``fs / 2``; default 1 to 30 Hz in 0.5 Hz steps). Noise line: the least-squares line through
     ``(fc, R(fc))`` for the grid points ``fc >= fit_from`` (default: the middle of the grid, so its
     upper half, 15.5 to 30 Hz by default), where only noise is left to remove and ``R`` falls
@@ -149,10 +150,8 @@ def residual_cutoff(x, fs: float, fc_grid=None, order: int = DEFAULT_ORDER, fit_
     """
     _check_order("residual_cutoff", order)
     x = jnp.asarray(x, dtype=float)
-    if x.ndim != 1:
-        raise ValueError(
-            f"residual_cutoff: x has shape {x.shape}, expected (T,) (one coordinate; vmap over coordinates)"
-        )
+    if x.ndim == 0:
+        raise ValueError(f"residual_cutoff: x is a scalar, expected (T,) or (T, ...) with time on axis 0")
     fs = float(fs)
     grid = DEFAULT_FC_GRID if fc_grid is None else np.asarray(fc_grid, dtype=float)
     if grid.ndim != 1 or grid.size < 3 or np.any(np.diff(grid) <= 0) or grid[0] <= 0 or grid[-1] >= fs / 2:

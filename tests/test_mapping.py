@@ -92,7 +92,7 @@ def test_malformed_mapping_names_file_and_key(tmp_path, old, new, message):
 
 
 def test_unknown_mapping_name_and_file(tmp_path):
-    with pytest.raises(ValueError, match=r"no bundled mapping 'vicon' \(bundled: driveline\)"):
+    with pytest.raises(ValueError, match=r"no bundled mapping 'vicon' \(bundled: driveline, virtual\)"):
         load_mapping("vicon")
     with pytest.raises(ValueError, match=r"nothere.toml: no such file"):
         load_mapping(tmp_path / "nothere.toml")

@@ -155,8 +155,12 @@ def test_residual_cutoff_vmap_and_checks():
         one = residual_cutoff(jnp.asarray(X[:, i]), FS)
         for a, b in zip(batched, one):
             np.testing.assert_allclose(a[i], b, rtol=1e-12)
-    with pytest.raises(ValueError, match=r"x has shape \(1080, 3\), expected \(T,\)"):
-        sig.residual_cutoff(X, FS)
+    # pooled over coordinates: R is the rms over time and coordinates
+    pooled = residual_cutoff(jnp.asarray(X), FS)
+    np.testing.assert_allclose(pooled.residuals, np.sqrt(np.mean(batched.residuals**2, axis=0)), rtol=1e-12)
+    assert batched.cutoff.min() <= pooled.cutoff <= batched.cutoff.max()
+    with pytest.raises(ValueError, match=r"x is a scalar"):
+        sig.residual_cutoff(1.0, FS)
     with pytest.raises(ValueError, match=r"fc_grid .* in \(0, fs / 2\) = \(0, 25\) Hz"):
         sig.residual_cutoff(X[:, 0], 50.0)
     with pytest.raises(ValueError, match="fewer than 2 grid cutoffs at or above fit_from = 40 Hz"):

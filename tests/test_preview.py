@@ -1,4 +1,4 @@
-"""`jaxthrow demo` and the command line: the preview on the bundled pitches, its pieces, and user errors."""
+"""`jaxthrow preview`: the one-frame preview on the bundled pitches, its pieces, and user errors."""
 
 import contextlib
 import io
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxthrow as jt
-from jaxthrow import demo
+from jaxthrow import preview as demo
 from jaxthrow.cli import main
 from jaxthrow.io import bundled_trials
 from jaxthrow.models import HIRASHIMA_MARKERS, sample_state
@@ -27,7 +27,7 @@ def _run(argv):
 
 @pytest.fixture(scope="module")
 def demo_run():
-    return _run(["demo"])
+    return _run(["preview"])
 
 
 def _blocks(text):
@@ -68,12 +68,12 @@ def test_cli_user_errors_are_one_line(tmp_path):
     cut.write_bytes(bundled_trials()[0].read_bytes()[:1000])
     unknown = shutil.copy(bundled_trials()[0], tmp_path / "someone.c3d")
     cases = {
-        ("analyze", "/nonexistent.c3d"): "invalid choice: 'analyze'",
-        ("demo", "/nonexistent.c3d"): "/nonexistent.c3d: no such file",
-        ("demo", str(cut)): "cut.c3d: not a readable C3D file",
-        ("demo", str(unknown)): "someone.c3d: body mass unknown",
-        ("demo", "--body-mass", "-1"): "--body-mass -1.0: expected a positive mass",
-        ("demo", "--hand", "both"): "argument --hand: invalid choice",
+        ("nonsense",): "invalid choice: 'nonsense'",
+        ("preview", "/nonexistent.c3d"): "/nonexistent.c3d: no such file",
+        ("preview", str(cut)): "cut.c3d: not a readable C3D file",
+        ("preview", str(unknown)): "someone.c3d: body mass unknown",
+        ("preview", "--body-mass", "-1"): "--body-mass -1.0: expected a positive mass",
+        ("preview", "--hand", "both"): "argument --hand: invalid choice",
         (): "required: command",
     }
     for argv, message in cases.items():

@@ -1,0 +1,192 @@
+"""The analysis configuration: every choice of the pipeline, read from and written to TOML.
+
+A results folder holds the ``config.toml`` it was made with, so any result can be reproduced from its folder.
+Sections and keys (defaults in brackets):
+
+``[markers]``
+    ``mapping`` [``"driveline"``]: a bundled marker mapping or the path of a mapping TOML
+    (:mod:`jaxthrow.mapping`); ``handedness`` [``"auto"``]: ``"right"``, ``"left"`` or ``"auto"`` (the
+    faster wrist).
+``[subject]``
+    ``body_mass_kg`` [the trial's metadata]; ``bsip`` [``"de_leva"``]: ``"de_leva"``, ``"ae1992"`` or a
+    table's CSV path (:mod:`jaxthrow.bsip`); ``sex`` [``"male"``]; ``ball_mass_kg`` [0.145].
+``[filter]``
+    ``cutoff_hz`` [``"residual"``]: a fixed cutoff in Hz for every marker, or ``"residual"``: one cutoff per
+    marker by Winter's residual analysis (:func:`jaxthrow.signal.residual_cutoff`, the paper's rule) on
+    ``residual_grid_hz`` [``"auto"``: 1 Hz to a quarter of the sampling rate in 0.5 Hz steps, the noise line
+    fitted over its upper half; or ``[first, last, step]``]; ``order`` [2]: Butterworth order of each pass
+    (2: fourth-order zero-lag); ``domain`` [``"markers"``]: filter the markers before IK (the paper), or
+    ``"angles"``: fit the unfiltered (resampled) markers, then low-pass each joint coordinate at ``cutoff_hz``
+    (the markers' low-pass bends their paths through fast turns, so that no rigid pose fits them: on the
+    synthetic pitch at 200 Hz with 1 mm noise this falsely raises shoulder_ED's peak speed from 98 to
+    ~760 deg/s; filtering the angles instead keeps it at 89-106 deg/s). The grid must reach well above the signal: with the 30 Hz grid common at
+    lower rates, the noise line of a fast hand marker at 200 Hz still holds signal and the cutoff falls to
+    ~11 Hz (measured on the synthetic pitch; "auto" gives 14-22 Hz, the paper reports 14.1 and 20.1 Hz).
+``[resample]``
+    ``rate_hz`` [2000.0]: the not-a-knot spline's output rate (the paper: 200 -> 2000 Hz).
+``[release]``
+    ``method`` [``"peak_speed"``]: ball release at the peak speed of ``marker`` [``"MP"``] (filtered) plus
+    ``offset_s`` [0.007, Driveline's release falls 2-3 frames at 360 Hz after the hand's peak speed], or
+    ``"metadata"``: the trial's ``release_time_s`` (synthetic trials carry it).
+``[window]``
+    ``start_s``, ``end_s`` [-0.25, 0.05]: the analysed span around release (0); ``integral_start_s`` [-0.2]:
+    the start of the integrated contributions (the paper's Section 2.6); ``resimulation_start_s`` [-0.15]:
+    the start of the forward re-simulation (Table 2).
+``[ik]``
+    ``iterations`` [50]: Levenberg-Marquardt steps per frame at most.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+def _f(section: str, doc: str, default=None, **kw):
+    return field(default=default, metadata={"section": section, "doc": doc}, **kw)
+
+
+@dataclass(frozen=True)
+class Config:
+    """Every choice of :func:`jaxthrow.analyze` (see the module docstring for the TOML keys)."""
+
+    mapping: str = _f("markers", "bundled mapping name or path of a mapping TOML", "driveline")
+    handedness: str = _f("markers", '"right", "left" or "auto" (the faster wrist)', "auto")
+    body_mass_kg: float | None = _f("subject", "body mass; absent: the trial's metadata")
+    bsip: str = _f("subject", '"de_leva", "ae1992" or a CSV path', "de_leva")
+    sex: str = _f("subject", '"male" or "female"', "male")
+    ball_mass_kg: float = _f("subject", "ball mass, in the hand until release", 0.145)
+    cutoff_hz: float | str = _f("filter", 'fixed cutoff (Hz) or "residual" (per marker)', "residual")
+    residual_grid_hz: tuple[float, float, float] | str = _f(
+        "filter", 'first, last, step (Hz), or "auto": 1 Hz to a quarter of the sampling rate by 0.5 Hz', "auto"
+    )
+    order: int = _f("filter", "Butterworth order of each pass (2: 4th-order zero-lag)", 2)
+    domain: str = _f("filter", '"markers" (filter markers, then IK: the paper) or "angles" (IK, then filter q)',
+                     "markers")  # fmt: skip
+    rate_hz: float = _f("resample", "spline resampling rate (Hz)", 2000.0)
+    method: str = _f("release", '"peak_speed" (of marker, plus offset_s) or "metadata"', "peak_speed")
+    marker: str = _f("release", "the marker whose peak speed marks release", "MP")
+    offset_s: float = _f("release", "release after the peak speed (s)", 0.007)
+    start_s: float = _f("window", "analysed span from release (s)", -0.25)
+    end_s: float = _f("window", "analysed span to (s)", 0.05)
+    integral_start_s: float = _f("window", "integrated contributions from (s)", -0.2)
+    resimulation_start_s: float = _f("window", "forward re-simulation from (s)", -0.15)
+    iterations: int = _f("ik", "Levenberg-Marquardt steps per frame at most", 50)
+
+    def __post_init__(self):
+        e = lambda msg: ValueError(f"config: {msg}")  # noqa: E731
+        if self.handedness not in ("right", "left", "auto"):
+            raise e(f"markers.handedness = {self.handedness!r}, expected 'right', 'left' or 'auto'")
+        if self.body_mass_kg is not None and not self.body_mass_kg > 0:
+            raise e(f"subject.body_mass_kg = {self.body_mass_kg}, expected a positive mass")
+        if self.sex not in ("male", "female"):
+            raise e(f"subject.sex = {self.sex!r}, expected 'male' or 'female'")
+        if not self.ball_mass_kg >= 0:
+            raise e(f"subject.ball_mass_kg = {self.ball_mass_kg}, expected >= 0")
+        if isinstance(self.cutoff_hz, str) and self.cutoff_hz != "residual":
+            raise e(f"filter.cutoff_hz = {self.cutoff_hz!r}, expected a number (Hz) or 'residual'")
+        if not isinstance(self.cutoff_hz, str) and not self.cutoff_hz > 0:
+            raise e(f"filter.cutoff_hz = {self.cutoff_hz}, expected > 0 Hz")
+        g = self.residual_grid_hz
+        if isinstance(g, str):
+            if g != "auto":
+                raise e(f"filter.residual_grid_hz = {g!r}, expected [first, last, step] (Hz) or 'auto'")
+        elif len(g) != 3 or not 0 < g[0] < g[1] or not g[2] > 0:
+            raise e(f"filter.residual_grid_hz = {list(g)}, expected [first, last, step] with 0 < first < last")
+        else:
+            object.__setattr__(self, "residual_grid_hz", tuple(float(x) for x in g))
+        if self.domain not in ("markers", "angles"):
+            raise e(f"filter.domain = {self.domain!r}, expected 'markers' or 'angles'")
+        if self.domain == "angles" and isinstance(self.cutoff_hz, str):
+            raise e("filter.cutoff_hz = 'residual' with filter.domain = 'angles': give the joint angles' cutoff in Hz")
+        if not isinstance(self.order, int) or self.order < 1:
+            raise e(f"filter.order = {self.order!r}, expected a positive integer")
+        if not self.rate_hz > 0:
+            raise e(f"resample.rate_hz = {self.rate_hz}, expected > 0")
+        if self.method not in ("peak_speed", "metadata"):
+            raise e(f"release.method = {self.method!r}, expected 'peak_speed' or 'metadata'")
+        if not self.start_s <= self.integral_start_s < 0 or not self.start_s <= self.resimulation_start_s < 0:
+            raise e(
+                f"window: expected start_s <= integral_start_s < 0 and start_s <= resimulation_start_s < 0, got "
+                f"start_s = {self.start_s}, integral_start_s = {self.integral_start_s}, "
+                f"resimulation_start_s = {self.resimulation_start_s}"
+            )
+        if not self.end_s >= 0:
+            raise e(f"window.end_s = {self.end_s}, expected >= 0 (release is 0)")
+        for k in ("start_s", "integral_start_s", "resimulation_start_s", "end_s"):
+            n = getattr(self, k) * self.rate_hz
+            if abs(n - round(n)) > 1e-6:
+                raise e(f"window.{k} = {getattr(self, k)} s is not on the {self.rate_hz:g} Hz grid through 0")
+        if not isinstance(self.iterations, int) or self.iterations < 1:
+            raise e(f"ik.iterations = {self.iterations!r}, expected a positive integer")
+
+    def fc_grid(self, fs: float) -> tuple[float, ...]:
+        """The residual analysis's cutoffs (Hz) for a trial sampled at ``fs`` Hz."""
+        g = self.residual_grid_hz
+        first, last, step = (1.0, fs / 4.0, 0.5) if g == "auto" else g
+        return tuple(first + step * k for k in range(int((last - first) / step + 1e-9) + 1))
+
+    def replace(self, **changes) -> Config:
+        return dataclasses.replace(self, **changes)
+
+    def to_toml(self) -> str:
+        """The configuration as TOML text (every key, with what it means)."""
+        lines, section = ["# jaxthrow analysis configuration (jaxthrow.config)"], None
+        for f in dataclasses.fields(self):
+            if f.metadata["section"] != section:
+                section = f.metadata["section"]
+                lines += ["", f"[{section}]"]
+            v = getattr(self, f.name)
+            if v is None:
+                lines.append(f"# {f.name} = ...  # {f.metadata['doc']}")
+                continue
+            text = (
+                f'"{v}"' if isinstance(v, str) else f"[{', '.join(repr(x) for x in v)}]" if isinstance(v, tuple)
+                else repr(v)
+            )  # fmt: skip
+            lines.append(f"{f.name} = {text}  # {f.metadata['doc']}")
+        return "\n".join(lines) + "\n"
+
+
+def _types(f) -> tuple[type, ...]:
+    return {
+        "str": (str,), "float | None": (float, int), "float": (float, int), "int": (int,),
+        "float | str": (float, int, str), "tuple[float, float, float] | str": (list, str),
+    }[f.type]  # fmt: skip
+
+
+def load_config(path: str | os.PathLike | None = None, **overrides) -> Config:
+    """The :class:`Config` of a TOML file (``None``: the defaults), then ``overrides`` (field names).
+
+    An unknown section or key, a wrong type or a bad value raises ``ValueError`` naming the file and key.
+    """
+    values = {}
+    if path is not None:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ValueError(f"{path}: no such configuration file") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(f"{path}: not valid TOML ({e})") from None
+        fields = {(f.metadata["section"], f.name): f for f in dataclasses.fields(Config)}
+        sections = {s for s, _ in fields}
+        for section, table in data.items():
+            if section not in sections or not isinstance(table, dict):
+                raise ValueError(f"{path}: unknown section [{section}]; sections: {', '.join(sorted(sections))}")
+            for key, v in table.items():
+                f = fields.get((section, key))
+                if f is None:
+                    keys = [k for s, k in fields if s == section]
+                    raise ValueError(f"{path}: unknown key {section}.{key}; [{section}] has {', '.join(keys)}")
+                if isinstance(v, bool) or not isinstance(v, _types(f)):
+                    raise ValueError(f"{path}: {section}.{key} = {v!r}: expected {f.metadata['doc']}")
+                values[key] = tuple(v) if isinstance(v, list) else v
+    values.update(overrides)
+    try:
+        return Config(**values)
+    except ValueError as e:
+        raise ValueError(f"{path or 'config'}: {str(e).removeprefix('config: ')}") from None

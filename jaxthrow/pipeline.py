@@ -1,0 +1,335 @@
+"""The analysis pipeline: markers of a trial -> joint kinematics -> dynamics -> labelled results.
+
+Stages (the paper's Section 2; every choice in a :class:`jaxthrow.config.Config`):
+
+1. **Markers** (NumPy, at the boundary): the lab's markers mapped to the model's virtual markers
+   (:func:`jaxthrow.mapping.map_markers`; left-handers mirrored).
+2. **Filter**: each virtual marker low-passed by the zero-lag Butterworth filter at its own cutoff from
+   Winter's residual analysis (pooled over its 3 coordinates), or at a fixed cutoff.
+3. **Release**: the peak speed of the release marker (MP) on the filtered markers' spline, plus an offset,
+   or the trial's own release time; time is re-zeroed there.
+4. **Resample**: not-a-knot cubic splines of the filtered markers evaluated on a fixed grid around release,
+   ``start_s .. end_s`` at ``rate_hz`` (the paper: 2000 Hz). Every trial gets the same grid length, so one
+   compiled analysis serves every trial (no padding needed; a trial that does not cover the window is refused).
+5. **Subject model** from the resampled markers (:func:`jaxthrow.models.hirashima2008_from_markers`; segment
+   lengths are medians over the window).
+6. **IK** at every grid frame (:func:`jaxthrow.inverse_kinematics`), then ``qd``, ``qdd`` from a not-a-knot
+   spline through ``q``.
+7. **Dynamics** per frame, the ball in the hand before release and gone from 0 ms on: generalized forces
+   (RNEA), joint loads and the clinical moments, induced accelerations (15 sources), the 15 velocity
+   components and the accelerations they induce, the hand's speed.
+8. **Integrals** of each induced acceleration from ``integral_start_s`` to release (trunk DOFs: to the time
+   of their peak speed), and the **forward re-simulation** check from ``resimulation_start_s`` to release.
+
+Stages 2-8 are pure JAX; :func:`analyze_many` vmaps 4-8 over trials (the subject models stacked).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .config import Config
+from .dynamics import joint_loads, rnea
+from .iaa import induced_and_component_accelerations
+from .ik import initial_pose, inverse_kinematics
+from .io.c3d import Trial
+from .kinematics import BaseMotion, forward_kinematics, marker_positions
+from .mapping import map_markers
+from .model import Model
+from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, hirashima2008_from_markers, release_ball
+from .results import Results, trial_dataset
+from .signal import filtfilt, residual_cutoff, spline_eval, spline_fit
+from .simulate import marker_errors_mm, resimulate
+
+JOINTS = ("shoulder", "elbow", "wrist")
+_JOINT_DOF = {"shoulder": "shoulder_FE", "elbow": "elbow_EF", "wrist": "wrist_FE"}  # first DOF of each joint
+SOURCES = HIRASHIMA_DOFS + ("V", "g")
+# (first shoulder DOF, first elbow DOF, elbow flexion DOF, forearm body) of the 13-DOF model and the 7-DOF arm
+CLINICAL_DOFS = {
+    13: ("shoulder_FE", "elbow_EF", "elbow_EF", "elbow_PS"),
+    7: ("shoulder_AA", "elbow_PS", "elbow_FE", "elbow_FE"),
+}
+RESIM_DT = 0.25e-3  # the paper's RK4 step (s)
+
+
+class Prepared(NamedTuple):
+    """One trial after stages 1-5 (NumPy): the virtual markers on the analysis grid ``markers (T, 7, 3)`` (m),
+    the subject ``model``, per-marker ``cutoff_hz (7,)``, ``release_time_s`` (from the trial's first frame),
+    ``handedness``, ``body_mass_kg`` and a ``q0 (13,)`` start pose."""
+
+    trial: Trial
+    markers: np.ndarray
+    model: Model
+    cutoff_hz: np.ndarray
+    release_time_s: float
+    handedness: str
+    body_mass_kg: float
+    q0: np.ndarray
+
+
+@eqx.filter_jit
+def _filter(X, cutoff, fs: float, fc_grid: tuple, order: int):
+    """``X (N, 7, 3)`` low-passed per marker: at ``cutoff (7,)`` Hz, or by residual analysis where it is NaN."""
+    auto = jax.vmap(lambda x: residual_cutoff(x, fs, np.asarray(fc_grid), order).cutoff, in_axes=1)(X)
+    fc = jnp.where(jnp.isnan(cutoff), auto, cutoff)
+    Xf = jax.vmap(lambda x, f: filtfilt(x, f, fs, order), in_axes=(1, 0), out_axes=1)(X, fc)
+    return Xf, fc
+
+
+@jax.jit
+def _resample(t, X, t_new):
+    """Spline of ``X (N, ...)`` at times ``t (N,)``, evaluated at ``t_new``, with its first derivative."""
+    s = spline_fit(t, X)
+    return spline_eval(s, t_new), spline_eval(s, t_new, 1)
+
+
+def prepare(trial: Trial, config: Config = Config()) -> Prepared:
+    """Stages 1-5 of one trial. Raises ``ValueError`` naming the file for every user-facing problem."""
+    where = str(trial.path)
+    mass = config.body_mass_kg if config.body_mass_kg is not None else trial.body_mass
+    if mass is None:
+        raise ValueError(f"{where}: body mass unknown (no metadata); set subject.body_mass_kg or --body-mass")
+    hand = None if config.handedness == "auto" else config.handedness
+    vm = map_markers(trial, hand, mapping=config.mapping)
+    names = HIRASHIMA_MARKERS
+    X = np.stack([vm.markers[n] for n in names], axis=1)
+    fs = float(trial.rate)
+    need = 3 * (config.order + 1) + 1
+    if trial.n_frames < max(need, 4):
+        raise ValueError(f"{where}: {trial.n_frames} frames; filtering needs at least {max(need, 4)}")
+    grid = config.fc_grid(fs)
+    if config.cutoff_hz == "residual" and grid[-1] >= fs / 2:
+        raise ValueError(
+            f"{where}: filter.residual_grid_hz reaches {grid[-1]:g} Hz, not below the Nyquist "
+            f"frequency {fs / 2:g} Hz of this {fs:g} Hz trial"
+        )
+    if config.cutoff_hz != "residual" and not config.cutoff_hz < fs / 2:
+        raise ValueError(f"{where}: filter.cutoff_hz = {config.cutoff_hz} Hz, not below Nyquist {fs / 2:g} Hz")
+    cutoff = np.full(len(names), np.nan if config.cutoff_hz == "residual" else float(config.cutoff_hz))
+    Xf, fc = _filter(X, cutoff, fs, grid, config.order)
+    Xf, fc = np.asarray(Xf), np.asarray(fc)
+
+    t = trial.time
+    if config.method == "metadata":
+        if "release_time_s" not in trial.metadata:
+            raise ValueError(f"{where}: release.method = 'metadata' but the trial has no release_time_s")
+        release = float(trial.metadata["release_time_s"])
+    else:
+        if config.marker not in names:
+            raise ValueError(f"release.marker = {config.marker!r}, expected one of {', '.join(names)}")
+        fine = np.arange(0.0, t[-1], 1.0 / config.rate_hz)
+        _, v = _resample(t, Xf[:, names.index(config.marker)], fine)
+        k = int(np.argmax(np.linalg.norm(np.asarray(v), axis=1)))
+        release = float(fine[k] + config.offset_s)
+    grid = release + grid_times(config)
+    if grid[0] < t[0] or grid[-1] > t[-1]:
+        raise ValueError(
+            f"{where}: the analysis window {1e3 * config.start_s:+.0f} .. {1e3 * config.end_s:+.0f} ms around "
+            f"release at {release:.3f} s needs {grid[0]:.3f} .. {grid[-1]:.3f} s; the trial spans "
+            f"{t[0]:.3f} .. {t[-1]:.3f} s"
+        )
+    Xw = np.asarray(_resample(t, Xf, grid)[0])
+    model = hirashima2008_from_markers(
+        dict(zip(names, np.moveaxis(Xw, 1, 0))), mass, bsip=config.bsip, sex=config.sex,
+        ball_mass=config.ball_mass_kg,
+    )  # fmt: skip
+    q0 = initial_pose(model, dict(zip(names, Xw[0])))
+    if config.domain == "angles":  # the IK fits the unfiltered markers; _core filters q
+        Xw, fc = np.asarray(_resample(t, X, grid)[0]), np.full(len(names), np.nan)
+    return Prepared(trial, Xw, model, fc, release, vm.handedness, float(mass), q0)
+
+
+class Analysis(NamedTuple):
+    """Stages 6-8 of one trial (arrays on the grid of ``t (T,)``, s from release; see :func:`analyze`)."""
+
+    t: jnp.ndarray
+    q: jnp.ndarray
+    qd: jnp.ndarray
+    qdd: jnp.ndarray
+    marker_residual_mm: jnp.ndarray
+    converged: jnp.ndarray
+    iterations: jnp.ndarray
+    tau: jnp.ndarray
+    induced_acceleration: jnp.ndarray  # (T, nq, nq + 2)
+    velocity_component: jnp.ndarray  # (T, nq, 15)
+    component_acceleration: jnp.ndarray  # (T, nq, 15)
+    joint_moment: jnp.ndarray  # (T, 3 joints, 3) proximal frame
+    joint_force: jnp.ndarray  # (T, 3 joints, 3) proximal frame
+    elbow_varus_moment: jnp.ndarray
+    shoulder_ir_moment: jnp.ndarray
+    hand_speed: jnp.ndarray
+    contribution: jnp.ndarray  # (nq, nq + 2)
+    window_end_s: jnp.ndarray  # (nq,) end of each DOF's integral
+    component_contribution: jnp.ndarray  # (nq, 15)
+    resimulation_error_mm: jnp.ndarray  # (n_markers,) at release
+
+
+def clinical_moments(model: Model, q, qd, qdd, base: BaseMotion | None = None, dofs=CLINICAL_DOFS[13]):
+    """Elbow varus and shoulder internal-rotation moments (N m) from :func:`joint_loads` (proximal frames).
+
+    ``dofs``: the first shoulder DOF, the first elbow DOF, the elbow flexion DOF and the forearm's body.
+    Varus: the moment of the upper arm on the forearm about ``unit(flexion axis x forearm long axis)`` (the
+    floating axis of the joint coordinate system; positive resists valgus). Internal rotation: the moment of
+    the trunk on the arm about the upper arm's long axis ``+Y`` (positive internal).
+    """
+    sh, el, flex, fore = (model.dof_index(n) for n in dofs)
+    m = joint_loads(model, q, qd, qdd, base=base, frame="proximal").moment
+    R = forward_kinematics(model, q, base=base).R
+    Ru = R[model.parents[el]]
+    Rt = (jnp.eye(3) if base is None else base.rotation) if model.parents[sh] < 0 else R[model.parents[sh]]
+    e = jnp.cross(R[flex] @ model.joint_axis[flex], R[fore] @ jnp.array([0.0, -1.0, 0.0]))
+    varus = m[el] @ (Ru.T @ e) / jnp.linalg.norm(e)
+    internal = m[sh] @ (Rt.T @ Ru[:, 1])
+    return jnp.stack([varus, internal])
+
+
+def _frame(model: Model, t, q, qd, qdd):
+    """The dynamics of one frame (stage 7)."""
+    m = release_ball(model, t >= 0.0)
+    tau = rnea(m, q, qd, qdd)
+    loads = joint_loads(m, q, qd, qdd, frame="proximal")
+    j = jnp.array([model.dof_index(_JOINT_DOF[n]) for n in JOINTS])
+    varus, internal = clinical_moments(m, q, qd, qdd)
+    mp = model.marker_index("MP")
+    v = jax.jvp(lambda q: marker_positions(model, q)[mp], (q,), (qd,))[1]
+    ia, vc, ca = induced_and_component_accelerations(m, q, qd, tau)
+    return tau, ia, vc.T, ca.T, loads.moment[j], loads.force[j], varus, internal, jnp.linalg.norm(v)
+
+
+def _integral(t, y, stop):
+    """Trapezoidal integral of ``y (T, ...)`` over ``t (T,)`` from ``t[0]`` to ``stop`` (on the grid)."""
+    inside = t <= stop + 1e-9
+    both = (inside[1:] & inside[:-1]).astype(y.dtype)
+    dt = jnp.diff(t).reshape((-1,) + (1,) * (y.ndim - 1))
+    return jnp.sum(both.reshape(dt.shape) * 0.5 * dt * (y[1:] + y[:-1]), axis=0)
+
+
+def grid_times(config: Config) -> np.ndarray:
+    """The analysis grid ``(T,)``, s from release: ``start_s .. end_s`` at ``rate_hz``, through 0."""
+    r = config.rate_hz
+    return np.arange(round(config.start_s * r), round(config.end_s * r) + 1) / r
+
+
+def _index(t0: float, rate: float, x: float) -> int:
+    return int(round((x - t0) * rate))
+
+
+def _core(model: Model, X, q0, t0: float, rate: float, integral_start: float, resim_start: float,
+          iterations: int, q_cutoff: float, order: int) -> Analysis:  # fmt: skip
+    """Stages 6-8 on the grid ``t0 + k / rate`` (s from release) of the markers ``X (T, 7, 3)``; ``q_cutoff``
+    (Hz): the low-pass of the joint coordinates after IK (0: none, the markers were filtered)."""
+    t = (round(t0 * rate) + np.arange(X.shape[0])) / rate
+    ik = inverse_kinematics(model, X, q0=q0, iterations=iterations)
+    q, residual = ik.q, ik.residual_mm
+    if q_cutoff > 0:
+        q = filtfilt(q, q_cutoff, rate, order)
+        residual = 1e3 * jnp.linalg.norm(jax.vmap(lambda q: marker_positions(model, q))(q) - X, axis=-1)
+    s = spline_fit(t, q)
+    qd, qdd = spline_eval(s, t, 1), spline_eval(s, t, 2)
+    out = jax.vmap(_frame, in_axes=(None, 0, 0, 0, 0))(model, t, q, qd, qdd)
+    tau, ia, vc, ca = out[:4]
+
+    start, zero = (_index(t0, rate, x) for x in (integral_start, 0.0))
+    trunk = np.array([n.startswith("trunk_") for n in model.dof_names])
+    peak = start + jnp.argmax(jnp.abs(qd[start : zero + 1]), axis=0)  # (nq,) each DOF's peak speed
+    stop = jnp.where(trunk, jnp.asarray(t)[peak], 0.0)
+
+    def integrate(y):
+        return jax.vmap(lambda yd, s: _integral(t[start:], yd, s), in_axes=(1, 0))(y[start:], stop)
+
+    contribution, component_contribution = integrate(ia), integrate(ca)
+    # Re-simulation: the generalized forces by inverse dynamics of the same spline motion at every RK4 stage
+    # time (dt / 2 apart), with the ball in the hand up to and including release; resimulate's spline through
+    # them then returns them exactly where RK4 asks.
+    ts = resim_start + np.arange(round(-resim_start / RESIM_DT) * 2 + 1) * (RESIM_DT / 2)
+    qs, qds, qdds = (spline_eval(s, ts, d) for d in (0, 1, 2))
+    tau_s = jax.vmap(lambda *a: rnea(model, *a))(qs, qds, qdds)
+    sim = resimulate(model, ts, tau_s, qs[0], qds[0], t_start=resim_start, t_end=0.0, dt=RESIM_DT)
+    error = marker_errors_mm(model, sim.q[-1], q[zero])
+    return Analysis(
+        t, q, qd, qdd, residual, ik.converged, ik.iterations, tau, ia, vc, ca, *out[4:],
+        contribution, stop, component_contribution, error,
+    )  # fmt: skip
+
+
+_A = eqx.if_array(0)
+_batch = eqx.filter_jit(eqx.filter_vmap(_core, in_axes=(_A, _A, _A) + (None,) * 7))
+
+
+def _stack(items):
+    return jax.tree.map(lambda *x: jnp.stack(x), *items)
+
+
+def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk: int = 8,
+                 progress: Callable[[int], None] | None = None) -> list[Analysis]:  # fmt: skip
+    """Stages 6-8 of prepared trials, ``chunk`` at a time (vmapped; the last chunk is padded by repeating
+    its first trial, so every call has the same shape and compiles once). ``progress(n)`` after each chunk."""
+    q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
+    static = (float(grid_times(config)[0]), config.rate_hz, config.integral_start_s, config.resimulation_start_s,
+              config.iterations, q_cutoff, config.order)  # fmt: skip
+    out: list[Analysis] = []
+    chunk = max(1, min(chunk, len(prepared)))
+    for i in range(0, len(prepared), chunk):
+        part = list(prepared[i : i + chunk])
+        n = len(part)
+        part += [part[0]] * (chunk - n)
+        a = _batch(_stack([p.model for p in part]), jnp.asarray(np.stack([p.markers for p in part])),
+                   jnp.asarray(np.stack([p.q0 for p in part])), *static)  # fmt: skip
+        a = jax.tree.map(np.asarray, a)
+        out += [Analysis(*(x[k] for x in a)) for k in range(n)]
+        if progress is not None:
+            progress(n)
+    return out
+
+
+def _name(trial: Trial) -> str:
+    return trial.metadata.get("session_pitch") or trial.path.stem
+
+
+def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int = 8,
+                 progress: Callable[[str, int, int], None] | None = None) -> Results:  # fmt: skip
+    """Analyse many trials (see :func:`analyze`): stages 1-5 per trial, 6-8 vmapped ``chunk`` trials at a time.
+
+    A trial that fails stages 1-5 (``ValueError``: a missing marker, a trial too short, ...) goes into
+    ``Results.failures`` and the others go on. ``progress(stage, done, total)`` is called as work completes.
+    """
+    prepared, failures, names = [], {}, []
+    for i, trial in enumerate(trials):
+        try:
+            prepared.append(prepare(trial, config))
+            names.append(_name(trial))
+        except ValueError as e:
+            failures[str(trial.path)] = " ".join(str(e).split())
+        if progress is not None:
+            progress("prepare", i + 1, len(trials))
+    done = [0]
+
+    def step(n):
+        done[0] += n
+        if progress is not None:
+            progress("analyze", done[0], len(prepared))
+
+    analyses = run_prepared(prepared, config, chunk, step) if prepared else []
+    seen: dict[str, int] = {}
+    datasets = []
+    for p, a, n in zip(prepared, analyses, names):
+        seen[n] = seen.get(n, 0) + 1
+        datasets.append(trial_dataset(p, a, config, n if seen[n] == 1 else f"{n}_{seen[n]}"))
+    return Results(datasets, config, failures)
+
+
+def analyze(trial: Trial, config: Config = Config()) -> Results:
+    """The whole pipeline on one trial (module docstring): :class:`jaxthrow.results.Results` with one dataset.
+
+    ``ValueError`` naming the file for a user-facing problem (missing marker, gaps, unknown body mass, a trial
+    that does not cover the analysis window around release, ...)."""
+    r = analyze_many([trial], config, chunk=1)
+    if r.failures:
+        raise ValueError(next(iter(r.failures.values())))
+    return r

@@ -1,0 +1,165 @@
+"""A results folder for people: the saved results, figures per trial, and a Markdown report.
+
+:func:`write` saves :class:`jaxthrow.results.Results` (``results.nc``, ``summary.csv``, ``config.toml``), draws
+every trial's figures into ``figures/<trial>/`` (:func:`jaxthrow.plots.save_figures`) and writes ``report.md``:
+the summary table, each trial's fit, re-simulation check, integrated contributions and whether the paper's
+findings hold (:func:`findings`). :func:`regenerate` redraws a saved folder from its ``results.nc`` alone.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import xarray as xr
+
+from . import plots
+from .results import Results, load
+
+DEG = 180.0 / np.pi
+KEY_DOFS = ("trunk_FB", "trunk_LR", "shoulder_IE", "elbow_EF", "wrist_FE")
+PAPER_DOFS = ("trunk_FB", "trunk_LR", "shoulder_IE", "shoulder_FE", "elbow_EF", "wrist_FE")  # Figs. 4-9
+
+
+class Finding(NamedTuple):
+    """One of the paper's findings, checked on one trial: ``claim``, ``holds``, and the numbers behind it."""
+
+    claim: str
+    holds: bool
+    evidence: str
+
+
+def _c(ds: xr.Dataset, dof: str, source: str) -> float:
+    v = float(ds.contribution.sel(dof=dof, source=source))
+    return v if dof.startswith("trunk_F") else v * DEG
+
+
+def _fmt_sources(ds: xr.Dataset, dof: str, n: int = 3, sign: float = 1.0) -> str:
+    c = ds.contribution.sel(dof=dof).values * (1.0 if dof.startswith("trunk_F") else DEG)
+    unit = "m/s" if dof.startswith("trunk_F") else "deg/s"
+    order = np.argsort(-sign * c)[:n]
+    return ", ".join(f"{ds.source.values[i]} {c[i]:+.3g}" for i in order) + f" {unit}"
+
+
+def _component_window(ds: xr.Dataset, dof: str, start: float, stop: float) -> np.ndarray:
+    t = ds.time.values
+    k = (t >= start - 1e-9) & (t <= stop + 1e-9)
+    return np.trapezoid(ds.component_acceleration.sel(dof=dof).values[k], t[k], axis=0) * DEG
+
+
+def findings(ds: xr.Dataset) -> list[Finding]:
+    """The paper's findings (Hirashima et al. 2008, Sections 3-4) checked on one trial's results."""
+    out = []
+    sources = list(ds.source.values)
+    for dof, what in (("trunk_FB", "trunk forward motion"), ("trunk_LR", "trunk leftward rotation"),
+                      ("shoulder_IE", "shoulder internal rotation")):  # fmt: skip
+        c = ds.contribution.sel(dof=dof).values
+        top = sources[int(np.argmax(c))]
+        out.append(Finding(f"{what} is accelerated mainly by its own torque", top == dof,
+                           f"largest positive contributions: {_fmt_sources(ds, dof)}"))  # fmt: skip
+    c = ds.contribution.sel(dof="elbow_EF").values  # extension is negative elbow_EF
+    out.append(Finding("elbow extension is accelerated mainly by the velocity-dependent torque V",
+                       sources[int(np.argmin(c))] == "V",
+                       f"largest extension contributions: {_fmt_sources(ds, 'elbow_EF', sign=-1.0)}"))  # fmt: skip
+    c = ds.contribution.sel(dof="wrist_FE").values
+    out.append(Finding("wrist flexion is accelerated mainly by the velocity-dependent torque V",
+                       sources[int(np.argmax(c))] == "V",
+                       f"largest flexion contributions: {_fmt_sources(ds, 'wrist_FE')}"))  # fmt: skip
+    names = list(ds.component.values)
+    start = float(ds.attrs.get("integral_start_s", -0.2))
+    early, late = _component_window(ds, "elbow_EF", start, -0.05), _component_window(ds, "elbow_EF", -0.05, 0.0)
+    e2 = [names[i] for i in np.argsort(early)[:2]]
+    l1 = names[int(np.argmin(late))]
+    out.append(Finding("B0 and B1 drive early elbow extension (to -50 ms), Bg2 later (-50 to 0 ms)",
+                       set(e2) == {"B0", "B1"} and l1 == "Bg2",
+                       f"extension by components, {1e3 * start:.0f} to -50 ms: "
+                       + ", ".join(f"{names[i]} {early[i]:+.0f}" for i in np.argsort(early)[:3])
+                       + "; -50 to 0 ms: " + ", ".join(f"{names[i]} {late[i]:+.0f}" for i in np.argsort(late)[:3])
+                       + " deg/s"))  # fmt: skip
+    t, tau = ds.time.values, ds.tau.sel(dof="elbow_EF").values
+    before = (t >= start) & (t <= 0.0)
+    ext = before & (tau < 0)
+    last_ext = t[ext].max() if ext.any() else np.nan
+    final = (t >= -0.010) & (t <= 0.0)
+    holds = bool(ext.any() and np.all(tau[final] > 0))
+    out.append(Finding("the elbow torque reverses from extension to flexion before release", holds,
+                       f"last extension torque at {1e3 * last_ext:.1f} ms; elbow_EF torque over the last 10 ms "
+                       f"{tau[final].min():+.1f} to {tau[final].max():+.1f} N m (flexion positive)"))  # fmt: skip
+    return out
+
+
+def _table(rows: list[list[str]], header: list[str]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str]:
+    """The report's section on one trial."""
+    name = ds.attrs["trial"]
+    r = ds.marker_residual_mm.values
+    lines = [
+        f"## {name}",
+        "",
+        f"Source `{ds.attrs['source_file']}`, {ds.attrs['handedness']}-handed"
+        f"{' (mirrored)' if ds.attrs['handedness'] == 'left' else ''}, body mass {ds.attrs['body_mass_kg']:.1f} kg; "
+        f"release at {ds.attrs['release_time_s']:.4f} s in the file.",
+        "",
+        f"Filter: {ds.attrs.get('filter', 'markers')}. Cutoffs (Hz) and marker fit (mm):",
+        "",
+    ]
+    lines += _table(
+        [["marker cutoff Hz", *("-" if np.isnan(x) else f"{x:.1f}" for x in ds.cutoff_hz.values)],
+         ["residual mean", *(f"{x:.1f}" for x in r.mean(0))],
+         ["residual max", *(f"{x:.1f}" for x in r.max(0))],
+         ["re-simulation at release", *(f"{x:.2g}" for x in ds.resimulation_error_mm.values)]],
+        ["", *map(str, ds.marker.values)],
+    )  # fmt: skip
+    lines += ["", "Integrated contributions (largest three; trunk to its peak speed, others to release):", ""]
+    lines += _table([[d, _fmt_sources(ds, d)] for d in KEY_DOFS], ["DOF", "sources"])
+    lines += ["", "The paper's findings on this trial:", ""]
+    lines += _table([[f.claim, "yes" if f.holds else "**no**", f.evidence] for f in findings(ds)],
+                    ["finding", "holds", "numbers"])  # fmt: skip
+    lines += [""] + [f"![{p.stem}]({p.relative_to(folder).as_posix()})" for p in figures] + [""]
+    return lines
+
+
+SUMMARY_SHOWN = {
+    "trial": "trial", "release_hand_speed_m_s": "hand speed at release m/s",
+    "shoulder_ir_velocity_peak_deg_s": "shoulder IR velocity peak deg/s",
+    "elbow_extension_velocity_peak_deg_s": "elbow ext. velocity peak deg/s", "shoulder_er_max_deg": "max ER deg",
+    "elbow_varus_moment_peak_Nm": "elbow varus peak N m", "shoulder_ir_moment_peak_Nm": "shoulder IR moment peak N m",
+    "marker_residual_mean_mm": "residual mean mm", "resimulation_error_max_mm": "re-sim. error max mm",
+}  # fmt: skip
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "trial"
+
+
+def write(results: Results, folder: str | os.PathLike, figures: bool = True, extra: list[str] = (),
+          title: str = "jaxthrow analysis", save: bool = True, dofs=PAPER_DOFS) -> list[Path]:  # fmt: skip
+    """Save ``results`` (unless ``save`` is false) and write the figures and ``report.md`` into ``folder``;
+    returns the files written. ``dofs``: those drawn as the paper's Figs. 4-9 (``None``: all 13). ``extra``: Markdown lines added after the summary (e.g. the demo's comparison
+    with the ground truth)."""
+    folder = Path(folder)
+    paths = results.save(folder) if save else []
+    lines = [f"# {title}", "", f"{len(results.datasets)} trial(s); configuration in `config.toml`, every array "
+             "in `results.nc` (NetCDF, xarray), one row per trial in `summary.csv`.", ""]  # fmt: skip
+    if results.failures:
+        lines += ["Failed trials:", ""] + [f"- `{k}`: {v}" for k, v in results.failures.items()] + [""]
+    rows = [[f"{v:.1f}" if isinstance(v, float) else str(v) for k, v in row.items() if k in SUMMARY_SHOWN]
+            for row in results.summary]  # fmt: skip
+    lines += _table(rows, list(SUMMARY_SHOWN.values())) + [""] + list(extra)
+    for ds in results.datasets:
+        figs = plots.save_figures(ds, folder / "figures" / _safe(ds.attrs["trial"]), dofs=dofs) if figures else []
+        paths += figs
+        lines += trial_section(ds, figs, folder)
+    (folder / "report.md").write_text("\n".join(lines) + "\n")
+    return paths + [folder / "report.md"]
+
+
+def regenerate(folder: str | os.PathLike) -> list[Path]:
+    """Redraw the figures and the report of a saved results folder from its ``results.nc`` and config."""
+    return write(load(folder), folder, save=False)

@@ -1,0 +1,100 @@
+"""The command line: the demo writes every promised file, analyze and batch on the bundled real pitches (one
+corrupt file among them), a results folder regenerates its figures, and user mistakes are one line."""
+
+import contextlib
+import csv
+import io
+import shutil
+
+import pytest
+
+from jaxthrow.cli import main
+from jaxthrow.io import bundled_trials
+from jaxthrow.results import SUMMARY_COLUMNS
+
+
+def _run(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()
+
+
+FIGURES = ["decomposition.png", "joint_torques.png", "residuals.png"] + [
+    f"dof_{d}.png" for d in ("trunk_FB", "trunk_LR", "shoulder_IE", "elbow_EF", "wrist_FE")
+]
+
+
+def _summary(folder):
+    with open(folder / "summary.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_demo_writes_every_file_and_the_folder_regenerates(tmp_path):
+    out = tmp_path / "demo"
+    rc, stdout, err = _run(["demo", "--out", out])
+    assert rc == 0, err
+    assert str(out) in stdout and "report.md" in stdout
+    for name in ("results.nc", "summary.csv", "config.toml", "report.md"):
+        assert (out / name).stat().st_size > 0, name
+    figs = out / "figures" / "synthetic_fastball"
+    for name in FIGURES:
+        assert (figs / name).stat().st_size > 10_000, name
+    report = (out / "report.md").read_text()
+    assert "against the ground truth" in report and "![decomposition]" in report
+    rows = _summary(out)
+    assert len(rows) == 1 and set(SUMMARY_COLUMNS) <= set(rows[0])
+    shutil.rmtree(figs)
+    (out / "report.md").unlink()
+    rc, stdout, err = _run(["report", out])
+    assert rc == 0, err
+    assert all((figs / name).is_file() for name in FIGURES) and (out / "report.md").is_file()
+
+
+def test_analyze_and_batch_on_the_bundled_pitches(tmp_path):
+    for i, path in enumerate(bundled_trials()):
+        out = tmp_path / path.stem
+        rc, stdout, err = _run(["analyze", path, "--out", out] + (["--no-figures"] if i else []))
+        assert rc == 0, err
+        row = _summary(out)[0]
+        assert 20 < float(row["release_hand_speed_m_s"]) < 40 and float(row["marker_residual_mean_mm"]) < 20
+        assert row["handedness"] == ("left" if path.name.startswith("001002") else "right")
+    assert (tmp_path / bundled_trials()[0].stem / "figures").is_dir()
+
+    folder = tmp_path / "in"
+    folder.mkdir()
+    shutil.copy(bundled_trials()[1], folder)  # one good trial: the chunk of 1 compiled above
+    (folder / "broken.c3d").write_bytes(bundled_trials()[0].read_bytes()[:2000])
+    rc, stdout, err = _run(["batch", folder, "--out", tmp_path / "batch", "--no-figures"])
+    assert rc == 1
+    assert "FAILED broken.c3d" in err and "1 failed: broken.c3d" in err and "analyze  [" in err
+    assert "1 of 2 trials analysed" in stdout
+    rows = _summary(tmp_path / "batch")
+    assert len(rows) == 1
+    assert "broken.c3d" in (tmp_path / "batch" / "report.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["analyze", "/nonexistent.c3d"], "/nonexistent.c3d: no such file"),
+        (["analyze", "notes.txt"], "unknown file type '.txt'"),
+        (["analyze", bundled_trials()[0], "--config", "/nonexistent.toml"], "no such configuration file"),
+        (["analyze", bundled_trials()[0], "--mapping", "vicon"], "no bundled mapping 'vicon'"),
+        (["batch", "/nonexistent", "--out", "x"], "/nonexistent: no such folder"),
+        (["batch", "."], "the following arguments are required: --out"),
+        (["report", "/nonexistent"], "no results.nc"),
+        (["analyze", bundled_trials()[0], "--body-mass", "0"], "expected a positive mass"),
+    ],
+)
+def test_user_errors_are_one_line(argv, message, tmp_path):
+    rc, out, err = _run(argv)
+    assert rc == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("jaxthrow: error: ") and message in err, err
+
+
+def test_bad_config_key_is_one_line(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[filter]\ncutof_hz = 20\n")
+    rc, out, err = _run(["analyze", bundled_trials()[0], "--config", cfg, "--out", tmp_path / "o"])
+    assert rc == 2 and "unknown key filter.cutof_hz" in err and err.count("\n") == 1

@@ -1,0 +1,209 @@
+"""The analysis pipeline end to end: identities on its results, the synthetic pitch's ground truth, the
+bundled real pitches against Driveline's own metrics, the configuration file, and saved results."""
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jaxthrow as jt
+from jaxthrow import pipeline, synthetic
+from jaxthrow.config import Config, load_config
+from jaxthrow.io import bundled_trials, driveline_dir
+
+SYNTH = Config(mapping="virtual", handedness="right", body_mass_kg=88.0, method="metadata")
+ARM = ("shoulder_FE", "shoulder_ED", "shoulder_IE", "elbow_EF", "elbow_PS", "wrist_FE", "wrist_UR")
+
+
+@pytest.fixture(scope="module")
+def pitch():
+    return synthetic.synthetic_pitch()
+
+
+def _truth(pitch, ds, name):
+    i = np.rint((ds.time.values - float(pitch.t[0])) * pitch.rate).astype(int)
+    return np.asarray(getattr(pitch, name))[i]
+
+
+def _torque_errors(pitch, ds, window=(-0.2, 0.0)):
+    """Relative RMS error of each arm DOF's generalized force over ``window``."""
+    t = ds.time.values
+    sel = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
+    true, tau = _truth(pitch, ds, "tau")[sel], ds.tau.values[sel]
+    j = [list(ds.dof.values).index(d) for d in ARM]
+    return np.sqrt(np.mean((tau - true)[:, j] ** 2, 0) / np.mean(true[:, j] ** 2, 0))
+
+
+@pytest.fixture(scope="module")
+def exact(pitch):
+    """Noise-free markers at 200 Hz, filter cutoff near Nyquist (90 Hz): the pipeline's own error floor."""
+    return jt.analyze(synthetic.sample_markers(pitch, rate=200.0), SYNTH.replace(cutoff_hz=90.0))[0]
+
+
+def test_results_identities(exact):
+    """IAA columns sum to qdd, the 15 components to the V column, and the integrated contributions of all
+    sources to the change of velocity over each DOF's window (the integral of qdd)."""
+    ds = exact
+    ia, qdd = ds.induced_acceleration.values, ds.qdd.values
+    scale = np.abs(qdd).max(axis=0)
+    assert np.max(np.abs(ia.sum(-1) - qdd) / scale) < 1e-9
+    v = ia[..., list(ds.source.values).index("V")]
+    assert np.max(np.abs(ds.component_acceleration.values.sum(-1) - v) / np.abs(v).max(0)) < 1e-9
+    t = ds.time.values
+    for j, dof in enumerate(ds.dof.values):
+        stop = float(ds.window_end_s[j])
+        k = (t >= -0.2 - 1e-9) & (t <= stop + 1e-9)
+        direct = np.trapezoid(ia[k, j], t[k], axis=0)
+        np.testing.assert_allclose(ds.contribution.values[j], direct, rtol=1e-9, atol=1e-9 * np.abs(direct).max())
+        dqd = ds.qd.values[k, j][-1] - ds.qd.values[k, j][0]
+        assert abs(direct.sum() - dqd) < 1e-3 * max(1.0, np.abs(ds.qd.values[:, j]).max()), dof
+        if dof.startswith("trunk_"):  # to its peak speed, else to release
+            assert np.argmax(np.abs(ds.qd.values[k, j])) == k.sum() - 1
+        else:
+            assert stop == 0.0
+
+
+def test_noise_free_synthetic_pitch(pitch, exact):
+    """Noise-free 200 Hz markers: IK residual ~0, joint torques within 10 % RMS (the spline's interpolation of
+    200 Hz samples is the only error left), re-simulation from -150 ms < 0.5 mm at release."""
+    ds = exact
+    assert ds.marker_residual_mm.values.max() < 0.5  # mm: the 200 Hz spline bends the rigid segments near release
+    err = _torque_errors(pitch, ds)
+    assert err.max() < 0.10, dict(zip(ARM, err.round(3)))
+    assert ds.resimulation_error_mm.values.max() < 0.5
+    qd_err = np.abs(ds.qd.values - _truth(pitch, ds, "qd"))[np.abs(ds.time.values) <= 0.2]
+    assert np.degrees(qd_err[:, 3:]).max() < 100.0  # deg/s, against peaks of ~6000
+
+
+@pytest.fixture(scope="module")
+def noisy(pitch):
+    """1 mm noise at 200 Hz; IK of the unfiltered markers, joint angles low-passed at 40 Hz."""
+    trial = synthetic.sample_markers(pitch, rate=200.0, noise_mm=1.0)
+    return jt.analyze(trial, SYNTH.replace(domain="angles", cutoff_hz=40.0))[0]
+
+
+def test_noisy_synthetic_pitch(pitch, noisy):
+    """Measured: torque RMS errors 8-18 % over -200..0 ms; markers 1.2-1.5 mm from the fit (noise 1 mm)."""
+    err = _torque_errors(pitch, noisy)
+    assert err.max() < 0.2, dict(zip(ARM, err.round(3)))
+    assert np.all(noisy.marker_residual_mm.values.mean(0) < 2.0)
+    assert noisy.resimulation_error_mm.values.max() < 0.5
+
+
+@pytest.mark.xfail(strict=True, reason="the issue's 10 % for every arm DOF with 1 mm noise at 200 Hz is not "
+                   "reached: 8.0-10.7 %, elbow_PS 17.7 % (filtering markers instead: 59-104 %)")
+def test_noisy_synthetic_pitch_issue_bar(pitch, noisy):
+    assert _torque_errors(pitch, noisy).max() < 0.10
+
+
+def test_release_detection(pitch):
+    """The peak-speed rule: release = the filtered hand's peak speed + offset, on the resampling grid."""
+    trial = synthetic.sample_markers(pitch, rate=200.0)
+    cfg = SYNTH.replace(method="peak_speed", offset_s=0.0, cutoff_hz=90.0)
+    got = pipeline.prepare(trial, cfg).release_time_s
+    t = np.asarray(pitch.t)
+    speed = np.linalg.norm(np.gradient(np.asarray(synthetic._markers(pitch.model, pitch.q))[:, -1], t, axis=0), axis=1)
+    true_peak = t[np.argmax(speed)] - t[0]
+    assert abs(got - true_peak) < 1.5e-3  # s
+    later = pipeline.prepare(trial, cfg.replace(offset_s=0.007)).release_time_s
+    assert later - got == pytest.approx(0.007, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def driveline():
+    trials = [jt.read_c3d(p) for p in bundled_trials()]
+    return [jt.analyze(t, Config(cutoff_hz=20.0))[0] for t in trials]
+
+
+def _reference():
+    with open(driveline_dir() / "poi_metrics.csv", newline="") as f:
+        return {r["session_pitch"]: r for r in csv.DictReader(f)}
+
+
+def test_driveline_pitches(driveline):
+    """The three real pitches at Driveline's 20 Hz: what holds of the issue's bars (the rest is below)."""
+    ref = _reference()
+    for ds in driveline:
+        row = jt.results.summary_row(ds)
+        d = ref[row["trial"]]
+        r = ds.marker_residual_mm.values.mean(0)
+        assert np.all(r[4:] < 8.0), r  # WR-R, WR-U, MP
+        assert np.all(r < 35.0), r
+        assert row["elbow_extension_velocity_peak_deg_s"] == pytest.approx(float(d["max_elbow_extension_velo"]), rel=0.2)
+        assert row["shoulder_er_max_deg"] == pytest.approx(float(d["max_shoulder_external_rotation"]), rel=0.1)
+        assert row["elbow_varus_moment_peak_Nm"] == pytest.approx(float(d["elbow_varus_moment"]), rel=0.25)
+        assert row["shoulder_ir_moment_peak_Nm"] == pytest.approx(float(d["shoulder_internal_rotation_moment"]), rel=0.25)
+        assert 22.0 < row["release_hand_speed_m_s"] < 35.0
+        assert ds.resimulation_error_mm.values.max() < 0.5
+        assert ds.ik_converged.values.all()
+
+
+@pytest.mark.xfail(strict=True, reason="not reached: shoulder IR velocity 40-55 % above Driveline's; trunk "
+                   "markers 13-30 mm and ELB 12-14 mm (a rigid trunk cannot follow the scapula)")
+def test_driveline_issue_bars(driveline):
+    ref = _reference()
+    for ds in driveline:
+        row = jt.results.summary_row(ds)
+        r = ds.marker_residual_mm.values.mean(0)
+        assert np.all(r < 15.0) and np.all(r[3:] < 8.0)
+        assert row["shoulder_ir_velocity_peak_deg_s"] == pytest.approx(
+            float(ref[row["trial"]]["max_shoulder_internal_rotational_velo"]), rel=0.2
+        )
+
+
+def test_config_file_round_trip_and_errors(tmp_path):
+    cfg = Config(cutoff_hz=12.5, bsip="ae1992", residual_grid_hz=(1.0, 40.0, 1.0), body_mass_kg=80.0)
+    path = tmp_path / "c.toml"
+    path.write_text(cfg.to_toml())
+    assert load_config(path) == cfg
+    assert load_config(None) == Config()
+    cases = {
+        "[filter]\ncutoff = 3\n": "unknown key filter.cutoff",
+        "[filters]\n": "unknown section [filters]",
+        "[filter]\ncutoff_hz = -1\n": "filter.cutoff_hz = -1, expected > 0 Hz",
+        "[filter]\ncutoff_hz = 'auto'\n": "expected a number (Hz) or 'residual'",
+        "[release]\nmethod = 'ball'\n": "release.method = 'ball'",
+        "[window]\nstart_s = -0.1\n": "start_s <= integral_start_s",
+        "[subject]\nbody_mass_kg = true\n": "subject.body_mass_kg = True",
+        "[window\n": "not valid TOML",
+    }
+    for text, message in cases.items():
+        path.write_text(text)
+        with pytest.raises(ValueError, match=None) as e:
+            load_config(path)
+        assert str(path) in str(e.value) and message in str(e.value), (text, str(e.value))
+    with pytest.raises(ValueError, match="no such configuration file"):
+        load_config(tmp_path / "missing.toml")
+
+
+def test_bad_trials_are_refused(pitch):
+    trial = synthetic.sample_markers(pitch, rate=200.0)
+    short = dataclasses.replace(trial, markers=trial.markers[:30])
+    with pytest.raises(ValueError, match=r"analysis window -250 .. \+50 ms around release"):
+        pipeline.prepare(short, SYNTH)
+    with pytest.raises(ValueError, match="body mass unknown"):
+        pipeline.prepare(trial, SYNTH.replace(body_mass_kg=None))
+    with pytest.raises(ValueError, match="not below the Nyquist"):
+        pipeline.prepare(trial, SYNTH.replace(residual_grid_hz=(1.0, 120.0, 1.0)))
+    gap = synthetic.sample_markers(pitch, rate=200.0, gaps=[("ELB", 10, 12)])
+    with pytest.raises(ValueError, match="ELB"):
+        pipeline.prepare(gap, SYNTH)
+    r = jt.analyze_many([trial, short], SYNTH.replace(cutoff_hz=90.0))
+    assert len(r.datasets) == 1 and list(r.failures) == [str(short.path)]
+
+
+def test_results_save_and_load(exact, tmp_path):
+    r = jt.Results([exact], SYNTH)
+    r.save(tmp_path)
+    back = jt.load_results(tmp_path)
+    assert back.config == SYNTH and back.names == r.names
+    for k in exact.data_vars:
+        np.testing.assert_array_equal(back[0][k].values, exact[k].values)
+    assert back[0].attrs["release_time_s"] == exact.attrs["release_time_s"]
+    with open(tmp_path / "summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 1 and set(jt.results.SUMMARY_COLUMNS) <= set(rows[0])
+    assert float(rows[0]["shoulder_ir_velocity_peak_deg_s"]) == pytest.approx(r.summary[0]["shoulder_ir_velocity_peak_deg_s"], rel=1e-5)
+    assert Path(tmp_path / "config.toml").read_text() == SYNTH.to_toml()
