@@ -22,15 +22,7 @@ import time
 
 import numpy as np
 
-
-def median_time(fn, repeats):
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+from timing import median_time
 
 
 def states(n, nq=13, seed=0):
@@ -63,7 +55,7 @@ def bench_jaxthrow(n, chunk, repeats):
         t = time.perf_counter()
         compiled = jax.jit(f).lower(Q, Qd, Qdd).compile()
         tc = time.perf_counter() - t
-        dt = median_time(lambda: jax.block_until_ready(compiled(Q, Qd, Qdd)), repeats)
+        dt = median_time(lambda: jax.block_until_ready(compiled(Q, Qd, Qdd)), repeats, warmup=True)
         out[name] = (n / dt, tc)
     return out
 
@@ -95,16 +87,16 @@ def bench_pinocchio(n, repeats):
             pin.cholesky.decompose(pm, pd)
             pin.cholesky.computeMinv(pm, pd) @ rhs  # solve() takes one vector; M^-1 then 15 columns
 
-    out["rnea"] = n / median_time(rnea_loop, repeats)
-    out["crba"] = n / median_time(crba_loop, repeats)
-    out["crba+chol+15 solves"] = n / median_time(iaa_loop, repeats)
+    out["rnea"] = n / median_time(rnea_loop, repeats, warmup=True)
+    out["crba"] = n / median_time(crba_loop, repeats, warmup=True)
+    out["crba+chol+15 solves"] = n / median_time(iaa_loop, repeats, warmup=True)
     if hasattr(pin, "rneaInParallel"):
         threads = os.cpu_count() or 1
         pool = pin.ModelPool(pm, threads)
         tau = np.zeros((13, n))
         Qt, Qdt, Qddt = (np.asfortranarray(x.T) for x in (Q, Qd, Qdd))
         out[f"rnea (rneaInParallel, {threads} threads)"] = n / median_time(
-            lambda: pin.rneaInParallel(threads, pool, Qt, Qdt, Qddt, tau), repeats
+            lambda: pin.rneaInParallel(threads, pool, Qt, Qdt, Qddt, tau), repeats, warmup=True
         )
     return out
 
@@ -135,7 +127,7 @@ def bench_mujoco(n, repeats):
             mujoco.mj_crb(mm, md)
             mujoco.mj_fullM(mm, md, M)
 
-    return {"rnea": n / median_time(inverse_loop, repeats), "crba": n / median_time(mass_loop, repeats)}
+    return {"rnea": n / median_time(inverse_loop, repeats, warmup=True), "crba": n / median_time(mass_loop, repeats, warmup=True)}
 
 
 def main(argv=None):

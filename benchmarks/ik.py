@@ -30,17 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
+from timing import median_time
+
 RATE_LOW, RATE_HIGH = 360.0, 2000.0
 RELEASE_BEFORE_END_S = 0.25  # the throw's events lie within -0.3 .. +0.05 s of release
 
 
-def median_time(fn, repeats):
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
 
 
 def make_trials(n, frames, noise_mm=1.0):

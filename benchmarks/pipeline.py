@@ -31,16 +31,11 @@ import time
 
 import numpy as np
 
+from timing import median_time
+
 CONFIG = {"mapping": "virtual", "handedness": "right", "body_mass_kg": 88.0, "method": "metadata"}
 
 
-def median_time(fn, repeats):
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
 
 
 def make_trials(n):
