@@ -37,6 +37,7 @@ from .simulate import resimulate  # noqa: E402
 from .config import Config, load_config  # noqa: E402
 from .results import Results, load as load_results  # noqa: E402
 from .pipeline import analyze, analyze_many  # noqa: E402
+from . import sensitivity  # noqa: E402
 
 __all__ = [
     "VELOCITY_COMPONENT_NAMES",
@@ -49,6 +50,7 @@ __all__ = [
     "load_config",
     "load_results",
     "resimulate",
+    "sensitivity",
     "synthetic",
     "velocity_components",
     "BaseMotion",
