@@ -5,7 +5,9 @@ Stages (the paper's Section 2; every choice in a :class:`jaxthrow.config.Config`
 1. **Markers** (NumPy, at the boundary): the lab's markers mapped to the model's virtual markers
    (:func:`jaxthrow.mapping.map_markers`; left-handers mirrored).
 2. **Filter**: each virtual marker low-passed by the zero-lag Butterworth filter at its own cutoff from
-   Winter's residual analysis (pooled over its 3 coordinates), or at a fixed cutoff.
+   Winter's residual analysis (pooled over its 3 coordinates), or at a fixed cutoff. With
+   ``filter.domain = "angles"`` the IK fits the unfiltered markers instead and the joint coordinates are
+   low-passed after it (stage 6); the filtered markers then serve only the release and the subject model.
 3. **Release**: the peak speed of the release marker (MP) on the filtered markers' spline, plus an offset,
    or the trial's own release time; time is re-zeroed there.
 4. **Resample**: not-a-knot cubic splines of the filtered markers evaluated on a fixed grid around release,
@@ -42,14 +44,13 @@ from .io.c3d import Trial
 from .kinematics import BaseMotion, forward_kinematics, marker_positions
 from .mapping import map_markers
 from .model import Model
-from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, hirashima2008_from_markers, release_ball
+from .models import HIRASHIMA_MARKERS, hirashima2008_from_markers, release_ball
 from .results import Results, trial_dataset
 from .signal import filtfilt, residual_cutoff, spline_eval, spline_fit
 from .simulate import marker_errors_mm, resimulate
 
 JOINTS = ("shoulder", "elbow", "wrist")
 _JOINT_DOF = {"shoulder": "shoulder_FE", "elbow": "elbow_EF", "wrist": "wrist_FE"}  # first DOF of each joint
-SOURCES = HIRASHIMA_DOFS + ("V", "g")
 # (first shoulder DOF, first elbow DOF, elbow flexion DOF, forearm body) of the 13-DOF model and the 7-DOF arm
 CLINICAL_DOFS = {
     13: ("shoulder_FE", "elbow_EF", "elbow_EF", "elbow_PS"),

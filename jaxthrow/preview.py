@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import kane
-from .dynamics import joint_loads, rnea
+from .dynamics import rnea
 from .ik import initial_pose, inverse_kinematics, levenberg_marquardt, tait_bryan
 from .io.c3d import Trial, bundled_trials, driveline_dir, read_c3d
 from .kinematics import BaseMotion, forward_kinematics

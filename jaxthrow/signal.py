@@ -151,7 +151,7 @@ def residual_cutoff(x, fs: float, fc_grid=None, order: int = DEFAULT_ORDER, fit_
     _check_order("residual_cutoff", order)
     x = jnp.asarray(x, dtype=float)
     if x.ndim == 0:
-        raise ValueError(f"residual_cutoff: x is a scalar, expected (T,) or (T, ...) with time on axis 0")
+        raise ValueError("residual_cutoff: x is a scalar, expected (T,) or (T, ...) with time on axis 0")
     fs = float(fs)
     grid = DEFAULT_FC_GRID if fc_grid is None else np.asarray(fc_grid, dtype=float)
     if grid.ndim != 1 or grid.size < 3 or np.any(np.diff(grid) <= 0) or grid[0] <= 0 or grid[-1] >= fs / 2:
