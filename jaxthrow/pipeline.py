@@ -179,8 +179,13 @@ def clinical_moments(model: Model, q, qd, qdd, base: BaseMotion | None = None, d
     floating axis of the joint coordinate system; positive resists valgus). Internal rotation: the moment of
     the trunk on the arm about the upper arm's long axis ``+Y`` (positive internal).
     """
-    sh, el, flex, fore = (model.dof_index(n) for n in dofs)
     m = joint_loads(model, q, qd, qdd, base=base, frame="proximal").moment
+    return _clinical(model, q, m, base, dofs)
+
+
+def _clinical(model: Model, q, m, base: BaseMotion | None, dofs):
+    """:func:`clinical_moments` from the proximal-frame joint moments ``m (nq, 3)``."""
+    sh, el, flex, fore = (model.dof_index(n) for n in dofs)
     R = forward_kinematics(model, q, base=base).R
     Ru = R[model.parents[el]]
     Rt = (jnp.eye(3) if base is None else base.rotation) if model.parents[sh] < 0 else R[model.parents[sh]]
@@ -196,7 +201,7 @@ def _frame(model: Model, t, q, qd, qdd):
     tau = rnea(m, q, qd, qdd)
     loads = joint_loads(m, q, qd, qdd, frame="proximal")
     j = jnp.array([model.dof_index(_JOINT_DOF[n]) for n in JOINTS])
-    varus, internal = clinical_moments(m, q, qd, qdd)
+    varus, internal = _clinical(m, q, loads.moment, None, CLINICAL_DOFS[13])
     mp = model.marker_index("MP")
     v = jax.jvp(lambda q: marker_positions(model, q)[mp], (q,), (qd,))[1]
     ia, vc, ca = induced_and_component_accelerations(m, q, qd, tau)
