@@ -75,10 +75,13 @@ class Prepared(NamedTuple):
 
 
 @eqx.filter_jit
-def _filter(X, cutoff, fs: float, fc_grid: tuple, order: int):
-    """``X (N, 7, 3)`` low-passed per marker: at ``cutoff (7,)`` Hz, or by residual analysis where it is NaN."""
-    auto = jax.vmap(lambda x: residual_cutoff(x, fs, np.asarray(fc_grid), order).cutoff, in_axes=1)(X)
-    fc = jnp.where(jnp.isnan(cutoff), auto, cutoff)
+def _filter(X, cutoff: float | None, fs: float, fc_grid: tuple, order: int):
+    """``X (N, 7, 3)`` low-passed per marker at ``cutoff`` Hz, or (``None``) at each marker's residual-analysis
+    cutoff; returns the markers and the cutoffs ``(7,)``."""
+    if cutoff is None:
+        fc = jax.vmap(lambda x: residual_cutoff(x, fs, np.asarray(fc_grid), order).cutoff, in_axes=1)(X)
+    else:
+        fc = jnp.full(X.shape[1], cutoff)
     Xf = jax.vmap(lambda x, f: filtfilt(x, f, fs, order), in_axes=(1, 0), out_axes=1)(X, fc)
     return Xf, fc
 
@@ -112,7 +115,7 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
         )
     if config.cutoff_hz != "residual" and not config.cutoff_hz < fs / 2:
         raise ValueError(f"{where}: filter.cutoff_hz = {config.cutoff_hz} Hz, not below Nyquist {fs / 2:g} Hz")
-    cutoff = np.full(len(names), np.nan if config.cutoff_hz == "residual" else float(config.cutoff_hz))
+    cutoff = None if config.cutoff_hz == "residual" else float(config.cutoff_hz)
     Xf, fc = _filter(X, cutoff, fs, grid, config.order)
     Xf, fc = np.asarray(Xf), np.asarray(fc)
 

@@ -32,14 +32,10 @@ class Finding(NamedTuple):
     evidence: str
 
 
-def _c(ds: xr.Dataset, dof: str, source: str) -> float:
-    v = float(ds.contribution.sel(dof=dof, source=source))
-    return v if dof.startswith("trunk_F") else v * DEG
-
-
 def _fmt_sources(ds: xr.Dataset, dof: str, n: int = 3, sign: float = 1.0) -> str:
-    c = ds.contribution.sel(dof=dof).values * (1.0 if dof.startswith("trunk_F") else DEG)
-    unit = "m/s" if dof.startswith("trunk_F") else "deg/s"
+    linear = plots.is_translation(dof)
+    c = ds.contribution.sel(dof=dof).values * (1.0 if linear else DEG)
+    unit = "m/s" if linear else "deg/s"
     order = np.argsort(-sign * c)[:n]
     return ", ".join(f"{ds.source.values[i]} {c[i]:+.3g}" for i in order) + f" {unit}"
 
