@@ -3,7 +3,10 @@
 Work: a batch of 100 trials x 1000 frames (100,000 states), float64: RNEA; CRBA; CRBA, factorization
 and a solve with 15 right-hand sides; the induced accelerations (the same with the 15 sources of
 Eq. 4-5: 13 torques, V, g); forward dynamics. jaxthrow runs jit + vmap: ``lax.map`` over chunks of
-``--chunk`` states (default 1000, one trial), each chunk vmapped; compile time is reported apart.
+``--chunk`` states (default 1000, one trial), each chunk vmapped; compile time (tracing included) is
+reported apart. It runs twice: with the model a constant of the compiled function (its exact 0 and +-1
+entries folded when traced, ``jaxthrow.dynamics.structure``), and with the model an argument (traced,
+nothing folded: what a model with general axes and inertias, or a batch of subjects' models, gets).
 Smaller chunks keep each chunk's outputs in cache: CRBA writes 169 values per frame and measured
 0.92-1.02 M frames/s at 1000 against 0.82-0.89 M at 5000 here. The same work in Pinocchio (a
 Python loop over states, and ``rneaInParallel`` where available) and MuJoCo (a Python loop of
@@ -34,7 +37,10 @@ def states(n, nq=13, seed=0):
     return rng.uniform(-1, 1, (n, nq)), rng.normal(0, 5, (n, nq)), rng.normal(0, 50, (n, nq))
 
 
-def bench_jaxthrow(n, chunk, repeats):
+def bench_jaxthrow(n, chunk, repeats, traced=False):
+    """Frames/s and compile time (tracing included) of each work. The model is a constant of the compiled
+    function, so its numbers are known when it is traced (``jaxthrow.dynamics.structure``: its 0 and +-1
+    entries folded), or with ``traced`` an argument of it, as under ``vmap`` over subjects' models."""
     import jax
     import jax.numpy as jnp
 
@@ -45,19 +51,25 @@ def bench_jaxthrow(n, chunk, repeats):
     Q, Qd, Qdd = (jnp.asarray(x.reshape(n // chunk, chunk, nq)) for x in states(n))
     rhs = jnp.asarray(np.random.default_rng(1).normal(size=(nq, nq + 2)))
     per_frame = {
-        "rnea": lambda q, qd, qdd: jt.rnea(model, q, qd, qdd),
-        "crba": lambda q, qd, qdd: jt.crba(model, q),
-        "crba+factor+15 solves": lambda q, qd, qdd: jt.mass_matrix_solve(model, q, rhs),
-        "induced accelerations": lambda q, qd, qdd: jt.induced_accelerations(model, q, qd, qdd),
-        "forward dynamics": lambda q, qd, qdd: jt.forward_dynamics(model, q, qd, qdd),
+        "rnea": lambda m, q, qd, qdd: jt.rnea(m, q, qd, qdd),
+        "crba": lambda m, q, qd, qdd: jt.crba(m, q),
+        "crba+factor+15 solves": lambda m, q, qd, qdd: jt.mass_matrix_solve(m, q, rhs),
+        "induced accelerations": lambda m, q, qd, qdd: jt.induced_accelerations(m, q, qd, qdd),
+        "forward dynamics": lambda m, q, qd, qdd: jt.forward_dynamics(m, q, qd, qdd),
     }
     out = {}
     for name, fn in per_frame.items():
-        f = jax.jit(lambda Q, Qd, Qdd, fn=fn: jax.lax.map(lambda x: jax.vmap(fn)(*x), (Q, Qd, Qdd)))
+        def batch(m, Q, Qd, Qdd, fn=fn):
+            return jax.lax.map(lambda x: jax.vmap(lambda *y: fn(m, *y))(*x), (Q, Qd, Qdd))
+
+        if traced:
+            f, args = jax.jit(batch), (model, Q, Qd, Qdd)
+        else:
+            f, args = jax.jit(lambda *x, batch=batch: batch(model, *x)), (Q, Qd, Qdd)
         t = time.perf_counter()
-        compiled = f.lower(Q, Qd, Qdd).compile()
+        compiled = f.lower(*args).compile()
         tc = time.perf_counter() - t
-        dt = median_time(lambda: jax.block_until_ready(compiled(Q, Qd, Qdd)), repeats, warmup=True)
+        dt = median_time(lambda: jax.block_until_ready(compiled(*args)), repeats, warmup=True)
         out[name] = (n / dt, tc)
     return out
 
@@ -167,7 +179,10 @@ def main(argv=None):
     )
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}\n")
     refs = {"Pinocchio (Python loop)": bench_pinocchio(n, args.repeats), "MuJoCo (Python loop)": bench_mujoco(n, args.repeats)}
-    variants = {"jaxthrow": jx}
+    variants = {
+        "jaxthrow": jx,
+        "jaxthrow, model traced (no entries known)": bench_jaxthrow(n, args.chunk, args.repeats, traced=True),
+    }
     if args.xla_flags:
         env = dict(os.environ, XLA_FLAGS=args.xla_flags)
         cmd = [sys.executable, __file__, "--frames", str(n), "--chunk", str(args.chunk), "--repeats", str(args.repeats), "--jaxthrow-only"]

@@ -3,8 +3,9 @@
 A 3-vector is a tuple of three scalars, a 3x3 matrix a tuple of three rows; a scalar is a JAX
 array that holds one frame's value (lifted, below; ``(B, 2)`` under ``vmap``, so that every
 operation is elementwise over the batch, which XLA vectorizes), a constant of the model (shape
-``()``), or the Python float ``0.0``, a structural zero that the helpers skip (a base at rest, a
-zero right-hand side), so no operation is spent on it.
+``()``), or a Python float: a number known at trace time, folded by the helpers; ``0.0`` is a structural
+zero that they skip (a base at rest, a zero right-hand side, an axis's zero component) and ``1.0`` and
+``-1.0`` a factor they drop, so no operation is spent on them.
 
 XLA on the CPU has no multi-output loop fusion: a graph of elementwise operations with many
 outputs (RNEA's ``nq`` torques) becomes one fused loop per output, each recomputing every shared
@@ -37,16 +38,40 @@ def _lax(op, a, b):
     return {lax.add: jnp.add, lax.sub: jnp.subtract, lax.mul: jnp.multiply}[op](a, b)
 
 
+def is_const(x) -> bool:
+    """A Python float: a number known when the algorithm is traced (structural zero, unit, model entry)."""
+    return isinstance(x, float)
+
+
 def add(a, b):
-    return b if is_zero(a) else a if is_zero(b) else _lax(lax.add, a, b)
+    if is_zero(a):
+        return b
+    if is_zero(b):
+        return a
+    return a + b if is_const(a) and is_const(b) else _lax(lax.add, a, b)
+
+
+def neg(a):
+    return ZERO if is_zero(a) else -a
 
 
 def sub(a, b):
-    return a if is_zero(b) else -b if is_zero(a) else _lax(lax.sub, a, b)
+    if is_zero(b):
+        return a
+    if is_const(a) and is_const(b):
+        return a - b
+    return neg(b) if is_zero(a) else _lax(lax.sub, a, b)
 
 
 def mul(a, b):
-    return ZERO if is_zero(a) or is_zero(b) else _lax(lax.mul, a, b)
+    if is_zero(a) or is_zero(b):
+        return ZERO
+    if is_const(a) and is_const(b):
+        return a * b
+    for x, c in ((a, b), (b, a)):
+        if is_const(c) and c in (1.0, -1.0):
+            return x if c == 1.0 else neg(x)
+    return _lax(lax.mul, a, b)
 
 
 def vadd(x, y):

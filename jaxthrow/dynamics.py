@@ -22,11 +22,14 @@ Body ``i``'s coordinates: its frame at ``q_i``, ``Xup_i = (R_i, p_i)`` its place
 
 from __future__ import annotations
 
+import contextvars
 import functools
 import inspect
+import weakref
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import _scalar as s
 from . import _world
@@ -43,21 +46,29 @@ def differentiated_as(slow):
     graphs that XLA takes minutes and gigabytes to compile. ``slow`` (:mod:`jaxthrow._world`) computes the
     same quantities vectorized over the joints, which XLA differentiates well. Run op by op, the thousands of
     scalar operations would take seconds per call; under an outer ``jit`` this one is inlined. ``str``,
-    ``bool`` and None arguments are static.
+    ``bool`` and None arguments are static, and so is the model's :func:`structure` where its numbers are
+    known (not traced): the fast function is traced with them at hand (:class:`_Numbers`).
     """
 
     def wrap(fast):
         signature = inspect.signature(fast)
 
-        @functools.partial(jax.jit, static_argnames="static")
-        def run(dynamic, static):
+        @functools.partial(jax.jit, static_argnames=("static", "known"))
+        def run(dynamic, static, known):
             keys, static = list(dynamic), dict(static)
 
             def call(fn, *xs):
                 return fn(**dict(zip(keys, xs)), **static)
 
-            g = jax.custom_jvp(lambda *xs: call(fast, *xs))
-            g.defjvp(lambda xs, ts: (call(fast, *xs), jax.jvp(lambda *ys: call(slow, *ys), xs, ts)[1]))
+            def fast_call(*xs):
+                token = _KNOWN.set(known)
+                try:
+                    return call(fast, *xs)
+                finally:
+                    _KNOWN.reset(token)
+
+            g = jax.custom_jvp(fast_call)
+            g.defjvp(lambda xs, ts: (fast_call(*xs), jax.jvp(lambda *ys: call(slow, *ys), xs, ts)[1]))
             return g(*dynamic.values())
 
         @functools.wraps(fast)
@@ -65,11 +76,84 @@ def differentiated_as(slow):
             bound = signature.bind(*args, **kwargs).arguments
             static = tuple((k, v) for k, v in bound.items() if v is None or isinstance(v, (str, bool)))
             names = {k for k, _ in static}
-            return run({k: v for k, v in bound.items() if k not in names}, static)
+            return run({k: v for k, v in bound.items() if k not in names}, static, structure(bound["model"]))
 
         return f
 
     return wrap
+
+
+def _numbers(model: Model) -> dict:
+    """The model's numbers that the scalar algorithms use, as arrays: the joint axes, placements and the
+    q-independent parts of each joint's rotation (:func:`_Xup`), the body inertias and gravity."""
+    a, R0 = model.joint_axis, model.joint_rotation
+    C = R0 @ (a[:, :, None] * a[:, None, :])
+    m, h, I = model.body_inertias()
+    return {
+        "axis": a,
+        "p0": model.joint_position,
+        "R0": R0,
+        "R0a": (R0 @ a[:, :, None])[..., 0],
+        "C": C,
+        "D": R0 - C,
+        "Ra": jnp.cross(R0, a[:, None, :]),  # R0 [a]x, row by row: (R0 [a]x)_r = R0_r x a
+        "m": m,
+        "h": h,
+        "I": I,
+        "gravity": model.gravity,
+    }
+
+
+_KNOWN = contextvars.ContextVar("known", default=None)
+_STRUCTURES: dict = {}
+
+
+def structure(model: Model):
+    """Which of the model's numbers (:func:`_numbers`) are exactly 0, 1 or -1: for each array, a tuple over
+    its entries of that value or None; None for a traced model (inside ``jit`` with the model an argument,
+    under ``vmap`` over models, under differentiation with respect to it).
+
+    Static (a compilation key), so the scalar algorithms are traced with those entries as Python floats,
+    which :mod:`jaxthrow._scalar` folds: the throwing model's joint axes are coordinate axes, its placements
+    and centres of mass mostly on one axis, its inertias diagonal, and 80-90 % of these entries are 0. Models
+    that share the structure (subjects scaled from one template) share the compiled code.
+    """
+    leaves = jax.tree_util.tree_leaves(model)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return None
+    cached = _STRUCTURES.get(id(model))
+    if cached is not None and cached[0]() is model:
+        return cached[1]
+    with jax.ensure_compile_time_eval():
+        arrays = {k: np.asarray(v) for k, v in _numbers(model).items()}
+    known = tuple(
+        (name, tuple(x if x in (0.0, 1.0, -1.0) else None for x in v.ravel().tolist()))
+        for name, v in arrays.items()
+    )
+    key = id(model)
+    _STRUCTURES[key] = (weakref.ref(model, lambda _: _STRUCTURES.pop(key, None)), known)
+    return known
+
+
+class _Numbers:
+    """The model's numbers (:func:`_numbers`) as the scalar algorithms take them: an entry that the traced
+    function's :func:`structure` knows is a Python float, any other a traced scalar."""
+
+    def __init__(self, model: Model):
+        self.arrays = _numbers(model)
+        self.known = dict(_KNOWN.get() or ())
+
+    def __call__(self, name: str, *index):
+        x = self.arrays[name]
+        known = self.known.get(name)
+        value = None if known is None else known[np.ravel_multi_index(index, x.shape)]
+        return x[index] if value is None else value
+
+    def vector(self, name: str, *index):
+        return tuple(self(name, *index, r) for r in range(3))
+
+    def matrix(self, name: str, *index):
+        return tuple(self.vector(name, *index, r) for r in range(3))
 
 
 def _vectors(fn, model: Model, **vectors):
@@ -82,31 +166,28 @@ def _lifted(*xs):
     return tuple(None if x is None else jax.tree_util.tree_map(s.lift, x) for x in xs)
 
 
-def _Xup(model: Model, q):
+def _Xup(model: Model, num: _Numbers, q):
     """Placement ``(R_i, p_i)`` of every body in its parent's coordinates at ``q`` (not lifted; each joint's
     sine and cosine are computed in the algorithm's fused loop).
 
     Revolute: ``R = R0 Rot(a, q) = c (R0 - C) + s R0 [a]x + C`` with ``C = R0 a a^T`` (Rodrigues; the
-    q-independent products formed once per model), ``p = p0``; prismatic: ``R = R0``, ``p = p0 + R0 a q``.
+    q-independent products formed once per model, :func:`_numbers`), ``p = p0``; prismatic: ``R = R0``,
+    ``p = p0 + R0 a q``.
     """
-    a, R0, p0 = model.joint_axis, model.joint_rotation, model.joint_position
-    C = R0 @ (a[:, :, None] * a[:, None, :])
-    Ra = jnp.cross(R0, a[:, None, :])  # R0 [a]x, row by row: (R0 [a]x)_r = R0_r x a
-    D = R0 - C
     (q,) = _lifted(q)
     Xup = []
     for i, kind in enumerate(model.joint_types):
         if kind == PRISMATIC:
-            Xup.append((s.matrix(R0[i]), s.vadd(s.vector(p0[i]), s.vscale(s.vector(R0[i] @ a[i]), q[i]))))
+            p = s.vadd(num.vector("p0", i), s.vscale(num.vector("R0a", i), q[i]))
+            Xup.append((num.matrix("R0", i), p))
         else:
             c, sn = jnp.cos(q[i]), jnp.sin(q[i])
+            D, Ra, C = num.matrix("D", i), num.matrix("Ra", i), num.matrix("C", i)
             R = tuple(
-                tuple(
-                    s.add(s.add(s.mul(c, D[i, r, k]), s.mul(sn, Ra[i, r, k])), C[i, r, k]) for k in range(3)
-                )
+                tuple(s.add(s.add(s.mul(c, D[r][j]), s.mul(sn, Ra[r][j])), C[r][j]) for j in range(3))
                 for r in range(3)
             )
-            Xup.append((R, s.vector(p0[i])))
+            Xup.append((R, num.vector("p0", i)))
     return Xup
 
 
@@ -119,9 +200,9 @@ def _ancestors(model: Model, i: int) -> list[int]:
     return out
 
 
-def _S(model: Model, i: int):
+def _S(model: Model, num: _Numbers, i: int):
     """Motion subspace of joint ``i`` in body ``i``'s coordinates, ``(angular, linear)``."""
-    a = s.vector(model.joint_axis[i])
+    a = num.vector("axis", i)
     return (s.ZEROS, a) if model.joint_types[i] == PRISMATIC else (a, s.ZEROS)
 
 
@@ -142,14 +223,15 @@ def _base(base: BaseMotion | None, velocity: bool, accel: bool, gravity):
     return v0, a0
 
 
-def _inverse(model: Model, Xup, qd, qdd, base, *, velocity=True, accel=True, gravity=True, f_ext=None):
+def _inverse(
+    model: Model, num: _Numbers, Xup, qd, qdd, base, *, velocity=True, accel=True, gravity=True, f_ext=None
+):
     """RNEA in body coordinates. Returns ``tau`` (a list of nq scalars) and the subtree force ``(n, f)``
     across each joint, about the joint centre in the distal body's coordinates. ``qd``, ``qdd``,
     ``f_ext``, ``base`` lifted; ``qd``, ``qdd`` may be None (zero); ``velocity``, ``accel`` keep the
     base's velocity and acceleration."""
-    (w0, v0), (dw0, dv0) = _base(base, velocity, accel, model.gravity if gravity else None)
-    m, h, I = model.body_inertias()
-    S = [_S(model, i) for i in range(model.nq)]
+    (w0, v0), (dw0, dv0) = _base(base, velocity, accel, num.vector("gravity") if gravity else None)
+    S = [_S(model, num, i) for i in range(model.nq)]
     v, a, f = [], [], []
     for i, k in enumerate(model.parents):
         R, p = Xup[i]
@@ -166,7 +248,7 @@ def _inverse(model: Model, Xup, qd, qdd, base, *, velocity=True, accel=True, gra
             dw, dv = s.vadd(dw, s.vscale(Sw, qdd[i])), s.vadd(dv, s.vscale(Sv, qdd[i]))
         v.append((w, vi))
         a.append((dw, dv))
-        mi, hi, Ii = m[i], s.vector(h[i]), s.matrix(I[i])
+        mi, hi, Ii = num("m", i), num.vector("h", i), num.matrix("I", i)
         Ia = s.inertia_apply(mi, hi, Ii, dw, dv)
         n, fi = s.crf(w, vi, *s.inertia_apply(mi, hi, Ii, w, vi))
         n, fi = s.vadd(Ia[0], n), s.vadd(Ia[1], fi)
@@ -201,7 +283,8 @@ def rnea(model: Model, q, qd, qdd, f_ext=None, base: BaseMotion | None = None, g
     """
     q, qd, qdd = _vectors("rnea", model, q=q, qd=qd, qdd=qdd)
     qd, qdd, f_ext, base = _lifted(qd, qdd, check_fext("rnea", f_ext, model.nq), base)
-    return _stack(_inverse(model, _Xup(model, q), qd, qdd, base, gravity=gravity, f_ext=f_ext)[0])
+    num = _Numbers(model)
+    return _stack(_inverse(model, num, _Xup(model, num, q), qd, qdd, base, gravity=gravity, f_ext=f_ext)[0])
 
 
 @differentiated_as(_world.joint_loads)
@@ -220,8 +303,9 @@ def joint_loads(
         raise ValueError(f"joint_loads: argument 'frame' is {frame!r}, expected one of {FRAMES}")
     q, qd, qdd = _vectors("joint_loads", model, q=q, qd=qd, qdd=qdd)
     qd, qdd, f_ext, base = _lifted(qd, qdd, check_fext("joint_loads", f_ext, model.nq), base)
-    Xup = _Xup(model, q)
-    _, F = _inverse(model, Xup, qd, qdd, base, f_ext=f_ext)
+    num = _Numbers(model)
+    Xup = _Xup(model, num, q)
+    _, F = _inverse(model, num, Xup, qd, qdd, base, f_ext=f_ext)
     if frame == "proximal":
         F = [(s.matvec(R, n), s.matvec(R, f)) for (R, _), (n, f) in zip(Xup, F)]
     elif frame == "world":
@@ -234,16 +318,15 @@ def joint_loads(
     return JointLoads(x[:, 0], x[:, 1])
 
 
-def _crba(model: Model, Xup):
+def _crba(model: Model, num: _Numbers, Xup):
     """Mass-matrix entries ``{(i, j): M_ij}`` for j on the path from the base to i (j <= i).
 
     ``IC_i = I_i + sum_children Xup_c^T IC_c Xup_c`` (body coordinates), ``F_i = IC_i S_i``,
     ``M_ii = S_i . F_i``; ``M_ij = S_j . F_i`` for the ancestors j, both in the base's coordinates (one
     transform of ``F_i`` instead of one per ancestor).
     """
-    m, h, I = model.body_inertias()
-    IC = [(m[i], s.vector(h[i]), s.matrix(I[i])) for i in range(model.nq)]
-    S = [_S(model, i) for i in range(model.nq)]
+    IC = [(num("m", i), num.vector("h", i), num.matrix("I", i)) for i in range(model.nq)]
+    S = [_S(model, num, i) for i in range(model.nq)]
     Rb, pb, Sb = [None] * model.nq, [None] * model.nq, [None] * model.nq
     for i, k in enumerate(model.parents):  # each body's pose and motion axis in the base's coordinates
         R, p = Xup[i]
@@ -301,7 +384,8 @@ def crba(model: Model, q):
     ``M_ji = M_ij``; zero elsewhere (branch-induced sparsity).
     """
     q = check_vector("crba", "q", q, model.nq)
-    return _matrix(model, _crba(model, _Xup(model, q)))
+    num = _Numbers(model)
+    return _matrix(model, _crba(model, num, _Xup(model, num, q)))
 
 
 def _ltdl(model: Model, H):
@@ -346,9 +430,9 @@ def mass_matrix_solve(model: Model, q, rhs):
             f"mass_matrix_solve: argument 'rhs' has shape {rhs.shape}, expected ({model.nq},) or ({model.nq}, k)"
         )
     (B,) = _lifted(rhs.reshape(model.nq, -1))
-    x = _solve_columns(
-        model, _crba(model, _Xup(model, q)), [[B[i, c] for i in range(model.nq)] for c in range(B.shape[1])]
-    )
+    num = _Numbers(model)
+    columns = [[B[i, c] for i in range(model.nq)] for c in range(B.shape[1])]
+    x = _solve_columns(model, _crba(model, num, _Xup(model, num, q)), columns)
     return x.reshape(rhs.shape)
 
 
@@ -371,16 +455,17 @@ def bias_terms(model: Model, q, qd, base: BaseMotion | None = None):
     """
     q, qd = _vectors("bias_terms", model, q=q, qd=qd)
     qd, base = _lifted(qd, base)
-    V, g = _bias(model, _Xup(model, q), qd, base)
+    num = _Numbers(model)
+    V, g = _bias(model, num, _Xup(model, num, q), qd, base)
     x = _stack(V + g, (2, model.nq))
     return x[0], x[1]
 
 
-def _bias(model: Model, Xup, qd, base):
+def _bias(model: Model, num: _Numbers, Xup, qd, base):
     """``V`` and ``g`` as lists of nq scalars (``qd``, ``base`` lifted)."""
-    V = _inverse(model, Xup, qd, None, base, accel=False, gravity=False)[0]
-    g = _inverse(model, Xup, None, None, base, velocity=False)[0]
-    return [s.sub(s.ZERO, t) for t in V], [s.sub(s.ZERO, t) for t in g]
+    V = _inverse(model, num, Xup, qd, None, base, accel=False, gravity=False)[0]
+    g = _inverse(model, num, Xup, None, None, base, velocity=False)[0]
+    return [s.neg(t) for t in V], [s.neg(t) for t in g]
 
 
 @differentiated_as(_world.forward_dynamics)
@@ -388,7 +473,8 @@ def forward_dynamics(model: Model, q, qd, tau, base: BaseMotion | None = None):
     """``qdd = M^-1 (tau + V + g)`` by the tree-sparse ``L^T D L`` factorization of ``M``."""
     q, qd, tau = _vectors("forward_dynamics", model, q=q, qd=qd, tau=tau)
     qd, tau, base = _lifted(qd, tau, base)
-    Xup = _Xup(model, q)
-    C = _inverse(model, Xup, qd, None, base)[0]  # -(V + g) = rnea(q, qd, 0) in one pass
-    L, Dinv = _ltdl(model, _crba(model, Xup))
+    num = _Numbers(model)
+    Xup = _Xup(model, num, q)
+    C = _inverse(model, num, Xup, qd, None, base)[0]  # -(V + g) = rnea(q, qd, 0) in one pass
+    L, Dinv = _ltdl(model, _crba(model, num, Xup))
     return _stack(_solve(model, L, Dinv, [s.sub(tau[i], C[i]) for i in range(model.nq)]))

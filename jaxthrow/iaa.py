@@ -47,6 +47,7 @@ from .dynamics import (
     _bias,
     _crba,
     _lifted,
+    _Numbers,
     _solve_columns,
     _vectors,
     _Xup,
@@ -77,14 +78,15 @@ def induced_accelerations(model: Model, q, qd, tau, base: BaseMotion | None = No
     """
     q, qd, tau = _vectors("induced_accelerations", model, q=q, qd=qd, tau=tau)
     qd, tau, base = _lifted(qd, tau, base)
-    Xup = _Xup(model, q)
-    return _solve_columns(model, _crba(model, Xup), _sources(model, Xup, qd, tau, base))
+    num = _Numbers(model)
+    Xup = _Xup(model, num, q)
+    return _solve_columns(model, _crba(model, num, Xup), _sources(model, num, Xup, qd, tau, base))
 
 
-def _sources(model: Model, Xup, qd, tau, base):
+def _sources(model: Model, num: _Numbers, Xup, qd, tau, base):
     """The right-hand sides ``e_i tau_i``, ``V``, ``g`` as lists of scalars (zeros structural; ``qd``,
     ``tau``, ``base`` lifted)."""
-    V, g = _bias(model, Xup, qd, base)
+    V, g = _bias(model, num, Xup, qd, base)
     unit = [[tau[i] if k == i else sc.ZERO for k in range(model.nq)] for i in range(model.nq)]
     return unit + [V, g]
 
@@ -220,5 +222,7 @@ def induced_and_component_accelerations(model: Model, q, qd, tau):
 def _induced_and_component(model: Model, q, qd, tau, vc):
     """``M^-1 [diag(tau), V, g, vc^T]`` with one factorization (fixed base)."""
     qd, tau, vc = _lifted(qd, tau, vc)
-    Xup = _Xup(model, q)
-    return _solve_columns(model, _crba(model, Xup), _sources(model, Xup, qd, tau, None) + _columns(vc))
+    num = _Numbers(model)
+    Xup = _Xup(model, num, q)
+    columns = _sources(model, num, Xup, qd, tau, None) + _columns(vc)
+    return _solve_columns(model, _crba(model, num, Xup), columns)

@@ -14,6 +14,7 @@ from trees import random_rotation, random_tree
 import jaxthrow as jt
 from jaxthrow import _scalar as sc
 from jaxthrow import _world
+from jaxthrow import dynamics as dyn
 
 N_TREES, N_STATES = 10, 20
 
@@ -88,7 +89,11 @@ def _everything(model, q, qd, qdd, f):
     )  # fmt: skip
 
 
-everything = jax.jit(jax.vmap(_everything, in_axes=(None, 0, 0, 0, 0)))
+def everything(model):
+    """:func:`_everything` vmapped over states, compiled with the model a constant: its numbers are known when
+    it is traced, so the algorithms run with their 0 and +-1 entries folded (``dynamics.structure``), as in
+    users' code. :func:`test_derivative_path_matches` checks the path for a traced model."""
+    return jax.jit(jax.vmap(functools.partial(_everything, model)))
 
 
 def test_against_pinocchio(rng):
@@ -100,7 +105,7 @@ def test_against_pinocchio(rng):
         nq = model.nq
         Q, Qd, Qdd = (np.stack(x) for x in zip(*states(rng, nq, N_STATES)))
         F = rng.normal(size=(N_STATES, nq, 6))
-        out = {k: np.asarray(v) for k, v in everything(model, Q, Qd, Qdd, F).items() if k != "k"}
+        out = {k: np.asarray(v) for k, v in everything(model)(Q, Qd, Qdd, F).items() if k != "k"}
         for s in range(N_STATES):
             q, qd, qdd, f = Q[s], Qd[s], Qdd[s], F[s]
             err = lambda key, ref: max(worst[key], np.abs(out[key][s] - ref).max())  # noqa: E731
@@ -192,9 +197,10 @@ def test_mass_matrix_identities(rng):
 def test_seed_convention(rng):
     """M qdd = tau + V + g, and rnea(q, qd, 0) = -V - g."""
     model = jt.models.hirashima2008()
-    Q, Qd, Qdd = (np.stack(x) for x in zip(*states(rng, model.nq, N_STATES)))  # N_STATES: compiled once
-    out = everything(model, Q, Qd, Qdd, np.zeros((N_STATES, 13, 6)))
-    zero = everything(model, Q, Qd, 0 * Qdd, np.zeros((N_STATES, 13, 6)))
+    Q, Qd, Qdd = (np.stack(x) for x in zip(*states(rng, model.nq, N_STATES)))
+    run = everything(model)
+    out = run(Q, Qd, Qdd, np.zeros((N_STATES, 13, 6)))
+    zero = run(Q, Qd, 0 * Qdd, np.zeros((N_STATES, 13, 6)))
     np.testing.assert_allclose(jnp.einsum("sij,sj->si", out["M"], Qdd), out["tau"] + out["V"] + out["g"], atol=1e-9)
     np.testing.assert_allclose(zero["tau"], -out["V"] - out["g"], atol=1e-10)
 
@@ -384,8 +390,24 @@ def test_mass_matrix_solve(rng):
         jt.mass_matrix_solve(jt.models.hirashima2008(), np.zeros(13), np.zeros((12, 2)))
 
 
+def test_structure():
+    """The entries of the model's numbers that are exactly 0, 1 or -1 are known, and only those; none of a
+    traced model's."""
+    model = jt.models.hirashima2008()
+    known = dict(dyn.structure(model))
+    for name, x in dyn._numbers(model).items():
+        x = np.asarray(x).ravel()
+        assert len(known[name]) == x.size, name
+        for value, code in zip(x, known[name]):
+            assert (code is None) == (value not in (0.0, 1.0, -1.0)) and (code is None or code == value), name
+    assert sum(c is not None for c in known["I"]) >= 100  # diagonal inertias: most entries structural zeros
+    assert dyn.structure(model) is dyn.structure(model)  # cached by identity
+    jax.jit(lambda m: np.testing.assert_equal(dyn.structure(m), None) or 0.0)(model)
+
+
 def test_derivative_path_matches(rng):
-    """The world-frame functions whose derivatives the scalar ones take (``_world``) compute the same values."""
+    """The world-frame functions whose derivatives the scalar ones take (``_world``) compute the same values,
+    and so do the scalar ones with the model traced (its numbers not known: no entries folded) and constant."""
     model = random_tree(rng, 7)
     q, qd, qdd = rng.normal(size=(3, 7))
     f, B = rng.normal(size=(7, 6)), rng.normal(size=(7, 3))
@@ -401,9 +423,11 @@ def test_derivative_path_matches(rng):
     ]
     for fast, args, kw in pairs:
         slow = getattr(_world, fast.__name__)
-        got = jax.jit(functools.partial(fast, **kw))(*args)
-        for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(slow(*args, **kw))):
-            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9, err_msg=fast.__name__)
+        traced = jax.jit(functools.partial(fast, **kw))(*args)
+        known = jax.jit(lambda *xs, fast=fast, kw=kw: fast(model, *xs, **kw))(*args[1:])
+        for a, b, c in zip(*map(jax.tree.leaves, (traced, known, slow(*args, **kw)))):
+            np.testing.assert_allclose(a, c, rtol=1e-9, atol=1e-9, err_msg=fast.__name__)
+            np.testing.assert_allclose(b, c, rtol=1e-9, atol=1e-9, err_msg=fast.__name__)
 
 
 def test_scalar_helpers():
@@ -420,6 +444,11 @@ def test_scalar_helpers():
     np.testing.assert_array_equal(sc.lift(a), np.stack([a, a], -1))
     check_grads(lambda u, v: jnp.stack(sc.pack(u * v, jnp.sin(u))), (jnp.array(0.3), jnp.array(1.2)), order=2)
     check_grads(lambda u, v: jnp.stack(sc.pack(sc.lift(u) * v, v)), (jnp.array(0.3), jnp.array(1.2)), order=2)
+    # Numbers known at trace time fold; 0 is skipped, +-1 factors dropped.
+    x = jnp.array(2.0)
+    assert sc.add(1.5, 2.0) == 3.5 and sc.mul(1.5, 2.0) == 3.0 and sc.sub(1.5, 2.0) == -0.5
+    assert sc.mul(x, 1.0) is x and sc.mul(-1.0, x) == -2.0 and sc.sub(0.0, x) == -2.0 and sc.add(0.0, x) is x
+    assert sc.is_zero(sc.mul(x, 0.0)) and sc.is_zero(sc.add(1.0, -1.0)) and sc.is_zero(sc.neg(0.0))
 
 
 def test_bad_input_shapes():
