@@ -88,9 +88,16 @@ def bench_dynamics(prepared, analyses, repeats):
 
     args = [(p.model, a.t, a.q, a.qd, a.qdd) for p, a in zip(prepared, analyses)]
     frames = sum(a.t.shape[0] for a in analyses)
+    # As in run_prepared: the model an argument (traced), its structure assumed (both sides of release).
+    known = jt.dynamics.common_structure([m for p in prepared for m in (p.model, release_ball(p.model))])
     out = {}
     for name, f in (("stage 7 (_frame)", _frame), ("ID + IAA", id_iaa)):
-        fn = jax.jit(jax.vmap(f, in_axes=(None, 0, 0, 0, 0)))
+
+        def assuming(*a, f=f):
+            with jt.dynamics.assume_structure(known):
+                return jax.vmap(f, in_axes=(None, 0, 0, 0, 0))(*a)
+
+        fn = jax.jit(assuming)
         t = time.perf_counter()
         compiled = fn.lower(*args[0]).compile()
         tc = time.perf_counter() - t

@@ -22,11 +22,13 @@ Body ``i``'s coordinates: its frame at ``q_i``, ``Xup_i = (R_i, p_i)`` its place
 
 from __future__ import annotations
 
+import contextlib
 import contextvars
 import functools
 import inspect
 import weakref
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -53,8 +55,8 @@ def differentiated_as(slow):
     def wrap(fast):
         signature = inspect.signature(fast)
 
-        @functools.partial(jax.jit, static_argnames=("static", "known"))
-        def run(dynamic, static, known):
+        @functools.partial(jax.jit, static_argnames=("static", "known", "check"))
+        def run(dynamic, static, known, check):
             keys, static = list(dynamic), dict(static)
 
             def call(fn, *xs):
@@ -69,14 +71,18 @@ def differentiated_as(slow):
 
             g = jax.custom_jvp(fast_call)
             g.defjvp(lambda xs, ts: (fast_call(*xs), jax.jvp(lambda *ys: call(slow, *ys), xs, ts)[1]))
-            return g(*dynamic.values())
+            out = g(*dynamic.values())
+            if check:
+                out = eqx.error_if(out, _disagrees(dynamic["model"], known), _DISAGREES.format(fast.__name__))
+            return out
 
         @functools.wraps(fast)
         def f(*args, **kwargs):
             bound = signature.bind(*args, **kwargs).arguments
             static = tuple((k, v) for k, v in bound.items() if v is None or isinstance(v, (str, bool)))
             names = {k for k, _ in static}
-            return run({k: v for k, v in bound.items() if k not in names}, static, structure(bound["model"]))
+            known, check = _structure_for(bound["model"])
+            return run({k: v for k, v in bound.items() if k not in names}, static, known, check)
 
         return f
 
@@ -105,7 +111,12 @@ def _numbers(model: Model) -> dict:
 
 
 _KNOWN = contextvars.ContextVar("known", default=None)
+_ASSUMED = contextvars.ContextVar("assumed", default=None)
 _STRUCTURES: dict = {}
+_DISAGREES = (
+    "{}: the model's numbers differ from the structure assumed for it (dynamics.assume_structure): an entry "
+    "assumed to be 0, 1 or -1 is not"
+)
 
 
 def structure(model: Model):
@@ -133,6 +144,56 @@ def structure(model: Model):
     key = id(model)
     _STRUCTURES[key] = (weakref.ref(model, lambda _: _STRUCTURES.pop(key, None)), known)
     return known
+
+
+def common_structure(models) -> tuple | None:
+    """The :func:`structure` that all of ``models`` have: an entry known where it has the same value in all."""
+    known = [structure(m) for m in models]
+    if not known or any(k is None for k in known):
+        return None
+    merged = []
+    for parts in zip(*known):
+        name, first = parts[0]
+        if any(n != name or len(c) != len(first) for n, c in parts):
+            return None
+        merged.append((name, tuple(x if all(c[i] == x for _, c in parts) else None for i, x in enumerate(first))))
+    return tuple(merged)
+
+
+@contextlib.contextmanager
+def assume_structure(known):
+    """Within, the dynamics functions traced with a traced model (for example under ``vmap`` over subjects'
+    models, whose :func:`common_structure` is ``known``) fold its entries as if it were known, where it has
+    the shape of ``known``; each call then checks at run time that the model's numbers agree
+    (``eqx.error_if``: an error, not a wrong result, where they do not). None assumes nothing."""
+    token = _ASSUMED.set(known)
+    try:
+        yield
+    finally:
+        _ASSUMED.reset(token)
+
+
+def _structure_for(model: Model):
+    """The structure a function is traced with, and whether it must be checked (assumed, not known)."""
+    known = structure(model)
+    assumed = _ASSUMED.get()
+    if known is not None or assumed is None:
+        return known, False
+    sizes = {k: int(np.prod(v.shape)) for k, v in jax.eval_shape(_numbers, model).items()}
+    if sizes != {k: len(c) for k, c in assumed}:
+        return None, False
+    return assumed, True
+
+
+def _disagrees(model: Model, known) -> jax.Array:
+    """Whether any of the model's numbers differs from the value ``known`` gives it."""
+    bad, known = jnp.zeros((), bool), dict(known)
+    for name, x in _numbers(model).items():
+        index = [i for i, c in enumerate(known[name]) if c is not None]
+        if index:
+            value = np.array([known[name][i] for i in index])
+            bad = bad | jnp.any(x.ravel()[np.array(index)] != value)
+    return bad
 
 
 class _Numbers:

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .config import Config
-from .dynamics import joint_loads, rnea
+from .dynamics import assume_structure, common_structure, joint_loads, rnea
 from .iaa import induced_and_component_accelerations
 from .ik import initial_pose, inverse_kinematics
 from .io.c3d import Trial
@@ -267,8 +267,15 @@ def _core(model: Model, X, q0, t0: float, rate: float, integral_start: float, re
     )  # fmt: skip
 
 
+def _assuming(model: Model, X, q0, *args):
+    """:func:`_core`, its dynamics folded by the subjects' common structure (the last of ``args``,
+    :func:`jaxthrow.dynamics.common_structure`): the models are traced (vmapped), their numbers not known."""
+    with assume_structure(args[-1]):
+        return _core(model, X, q0, *args[:-1])
+
+
 _A = eqx.if_array(0)
-_batch = eqx.filter_jit(eqx.filter_vmap(_core, in_axes=(_A, _A, _A) + (None,) * 7))
+_batch = eqx.filter_jit(eqx.filter_vmap(_assuming, in_axes=(_A, _A, _A) + (None,) * 8))
 
 
 def _stack(items):
@@ -282,6 +289,8 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
     q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
     static = (float(grid_times(config)[0]), config.rate_hz, config.integral_start_s, config.resimulation_start_s,
               config.iterations, q_cutoff, config.order)  # fmt: skip
+    # One structure for all chunks (one compilation), held by each model with the ball in the hand and released.
+    known = common_structure([m for p in prepared for m in (p.model, release_ball(p.model))])
     out: list[Analysis] = []
     chunk = max(1, min(chunk, len(prepared)))
     for i in range(0, len(prepared), chunk):
@@ -289,7 +298,7 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
         n = len(part)
         part += [part[0]] * (chunk - n)
         a = _batch(_stack([p.model for p in part]), jnp.asarray(np.stack([p.markers for p in part])),
-                   jnp.asarray(np.stack([p.q0 for p in part])), *static)  # fmt: skip
+                   jnp.asarray(np.stack([p.q0 for p in part])), *static, known)  # fmt: skip
         a = jax.tree.map(np.asarray, a)
         out += [Analysis(*(x[k] for x in a)) for k in range(n)]
         if progress is not None:

@@ -405,6 +405,31 @@ def test_structure():
     jax.jit(lambda m: np.testing.assert_equal(dyn.structure(m), None) or 0.0)(model)
 
 
+def test_assumed_structure(rng):
+    """Under vmap over subjects' models (traced: nothing known), the structure they share folds their entries as
+    a known model's would; a model that disagrees with the assumed structure raises, not a wrong result."""
+    base = jt.models.hirashima2008()
+    models = [eqx_replace(base, segment_mass=base.segment_mass * s) for s in (0.8, 1.0, 1.3)]
+    known = dyn.common_structure(models)
+    assert sum(c is not None for _, codes in known for c in codes) >= 700  # of 757
+    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *models)
+    q, qd, qdd = rng.normal(size=(3, 13))
+
+    def f(m):
+        return jt.rnea(m, q, qd, qdd), jt.crba(m, q)
+
+    def assuming(m, fn):
+        with dyn.assume_structure(known):
+            return fn(m)
+
+    got = jax.jit(lambda m: assuming(m, jax.vmap(f)))(stacked)
+    for a, b in zip(got, jax.jit(jax.vmap(f))(stacked)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    tilted = base.joint_axis.at[5].set(jnp.array([0.0, 0.6, 0.8]))
+    with pytest.raises(Exception, match="differ from the structure assumed"):
+        jax.block_until_ready(jax.jit(lambda m: assuming(m, f))(eqx_replace(base, joint_axis=tilted)))
+
+
 def test_derivative_path_matches(rng):
     """The world-frame functions whose derivatives the scalar ones take (``_world``) compute the same values,
     and so do the scalar ones with the model traced (its numbers not known: no entries folded) and constant."""
