@@ -28,7 +28,10 @@ Stages 2-8 are pure JAX; :func:`analyze_many` vmaps 4-8 over trials (the subject
 
 from __future__ import annotations
 
+import itertools
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import equinox as eqx
@@ -283,26 +286,39 @@ def _stack(items):
 
 
 def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk: int = 8,
-                 progress: Callable[[int], None] | None = None) -> list[Analysis]:  # fmt: skip
+                 progress: Callable[[int], None] | None = None, threads: int | None = None) -> list[Analysis]:  # fmt: skip
     """Stages 6-8 of prepared trials, ``chunk`` at a time (vmapped; the last chunk is padded by repeating
-    its first trial, so every call has the same shape and compiles once). ``progress(n)`` after each chunk."""
+    its first trial, so every call has the same shape and compiles once). ``progress(n)`` after each chunk.
+
+    The first chunk runs alone (it compiles); the others run ``threads`` at a time (default: one per CPU
+    core), each chunk's compiled call on its own thread: XLA runs most of a call's kernels on one core.
+    """
     q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
     static = (float(grid_times(config)[0]), config.rate_hz, config.integral_start_s, config.resimulation_start_s,
               config.iterations, q_cutoff, config.order)  # fmt: skip
     # One structure for all chunks (one compilation), held by each model with the ball in the hand and released.
     known = common_structure([m for p in prepared for m in (p.model, release_ball(p.model))])
-    out: list[Analysis] = []
     chunk = max(1, min(chunk, len(prepared)))
-    for i in range(0, len(prepared), chunk):
-        part = list(prepared[i : i + chunk])
+
+    def run(part: list[Prepared]) -> list[Analysis]:
         n = len(part)
-        part += [part[0]] * (chunk - n)
+        part = part + [part[0]] * (chunk - n)
         a = _batch(_stack([p.model for p in part]), jnp.asarray(np.stack([p.markers for p in part])),
                    jnp.asarray(np.stack([p.q0 for p in part])), *static, known)  # fmt: skip
         a = jax.tree.map(np.asarray, a)
-        out += [Analysis(*(x[k] for x in a)) for k in range(n)]
-        if progress is not None:
-            progress(n)
+        return [Analysis(*(x[k] for x in a)) for k in range(n)]
+
+    parts = [list(prepared[i : i + chunk]) for i in range(0, len(prepared), chunk)]
+    if not parts:
+        return []
+    if threads is None:
+        threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    out: list[Analysis] = []
+    with ThreadPoolExecutor(max(1, min(threads, len(parts) - 1))) as pool:
+        for analyses in itertools.chain([run(parts[0])], pool.map(run, parts[1:])):
+            out += analyses
+            if progress is not None:
+                progress(len(analyses))
     return out
 
 
