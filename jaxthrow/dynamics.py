@@ -110,6 +110,7 @@ def _numbers(model: Model) -> dict:
     }
 
 
+_numbers_jit = jax.jit(_numbers)  # one call, not dozens of eager operations, per model whose structure is asked
 _KNOWN = contextvars.ContextVar("known", default=None)
 _ASSUMED = contextvars.ContextVar("assumed", default=None)
 _STRUCTURES: dict = {}
@@ -136,7 +137,7 @@ def structure(model: Model):
     if cached is not None and cached[0]() is model:
         return cached[1]
     with jax.ensure_compile_time_eval():
-        arrays = {k: np.asarray(v) for k, v in _numbers(model).items()}
+        arrays = jax.device_get(_numbers_jit(model))
     known = tuple(
         (name, tuple(x if x in (0.0, 1.0, -1.0) else None for x in v.ravel().tolist()))
         for name, v in arrays.items()
