@@ -110,7 +110,7 @@ def _numbers(model: Model) -> dict:
     }
 
 
-_numbers_jit = jax.jit(_numbers)  # one call, not dozens of eager operations, per model whose structure is asked
+_numbers_jit = jax.jit(_numbers)  # for structure(): one call per model, not dozens of eager operations
 _KNOWN = contextvars.ContextVar("known", default=None)
 _ASSUMED = contextvars.ContextVar("assumed", default=None)
 _STRUCTURES: dict = {}
@@ -127,8 +127,8 @@ def structure(model: Model):
 
     Static (a compilation key), so the scalar algorithms are traced with those entries as Python floats,
     which :mod:`jaxthrow._scalar` folds: the throwing model's joint axes are coordinate axes, its placements
-    and centres of mass mostly on one axis, its inertias diagonal, and 80-90 % of these entries are 0. Models
-    that share the structure (subjects scaled from one template) share the compiled code.
+    and centres of mass mostly on one axis, its inertias diagonal: of its 757 entries, 599 are 0 and 130
+    are ±1. Models that share the structure (subjects scaled from one template) share the compiled code.
     """
     leaves = jax.tree_util.tree_leaves(model)
     if any(isinstance(x, jax.core.Tracer) for x in leaves):
@@ -148,7 +148,7 @@ def structure(model: Model):
 
 
 def common_structure(models) -> tuple | None:
-    """The :func:`structure` that all of ``models`` have: an entry known where it has the same value in all."""
+    """The :func:`structure` all of ``models`` share: an entry known where it has the same value in all."""
     known = [structure(m) for m in models]
     if not known or any(k is None for k in known):
         return None
@@ -157,7 +157,8 @@ def common_structure(models) -> tuple | None:
         name, first = parts[0]
         if any(n != name or len(c) != len(first) for n, c in parts):
             return None
-        merged.append((name, tuple(x if all(c[i] == x for _, c in parts) else None for i, x in enumerate(first))))
+        same = tuple(x if all(c[i] == x for _, c in parts) else None for i, x in enumerate(first))
+        merged.append((name, same))
     return tuple(merged)
 
 

@@ -286,7 +286,8 @@ def _stack(items):
 
 
 def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk: int = 8,
-                 progress: Callable[[int], None] | None = None, threads: int | None = None) -> list[Analysis]:  # fmt: skip
+                 progress: Callable[[int], None] | None = None,
+                 threads: int | None = None) -> list[Analysis]:  # fmt: skip
     """Stages 6-8 of prepared trials, ``chunk`` at a time (vmapped; the last chunk is padded by repeating
     its first trial, so every call has the same shape and compiles once). ``progress(n)`` after each chunk.
 
@@ -296,7 +297,7 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
     q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
     static = (float(grid_times(config)[0]), config.rate_hz, config.integral_start_s, config.resimulation_start_s,
               config.iterations, q_cutoff, config.order)  # fmt: skip
-    # One structure for all chunks (one compilation), held by each model with the ball in the hand and released.
+    # One structure for all chunks (one compilation): each model's, with the ball in the hand and released.
     known = common_structure([m for p in prepared for m in (p.model, release_ball(p.model))])
     chunk = max(1, min(chunk, len(prepared)))
 
