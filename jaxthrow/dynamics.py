@@ -63,11 +63,8 @@ def differentiated_as(slow):
                 return fn(**dict(zip(keys, xs)), **static)
 
             def fast_call(*xs):
-                token = _KNOWN.set(known)
-                try:
+                with _setting(_KNOWN, known):
                     return call(fast, *xs)
-                finally:
-                    _KNOWN.reset(token)
 
             g = jax.custom_jvp(fast_call)
             g.defjvp(lambda xs, ts: (fast_call(*xs), jax.jvp(lambda *ys: call(slow, *ys), xs, ts)[1]))
@@ -163,16 +160,20 @@ def common_structure(models) -> tuple | None:
 
 
 @contextlib.contextmanager
+def _setting(var: contextvars.ContextVar, value):
+    token = var.set(value)
+    try:
+        yield
+    finally:
+        var.reset(token)
+
+
 def assume_structure(known):
     """Within, the dynamics functions traced with a traced model (for example under ``vmap`` over subjects'
     models, whose :func:`common_structure` is ``known``) fold its entries as if it were known, where it has
     the shape of ``known``; each call then checks at run time that the model's numbers agree
     (``eqx.error_if``: an error, not a wrong result, where they do not). None assumes nothing."""
-    token = _ASSUMED.set(known)
-    try:
-        yield
-    finally:
-        _ASSUMED.reset(token)
+    return _setting(_ASSUMED, known)
 
 
 def _structure_for(model: Model):
@@ -252,6 +253,12 @@ def _Xup(model: Model, num: _Numbers, q):
             )
             Xup.append((R, num.vector("p0", i)))
     return Xup
+
+
+def _placed(model: Model, q):
+    """The model's numbers (:class:`_Numbers`) and every body's placement at ``q`` (:func:`_Xup`)."""
+    num = _Numbers(model)
+    return num, _Xup(model, num, q)
 
 
 def _ancestors(model: Model, i: int) -> list[int]:
@@ -346,8 +353,8 @@ def rnea(model: Model, q, qd, qdd, f_ext=None, base: BaseMotion | None = None, g
     """
     q, qd, qdd = _vectors("rnea", model, q=q, qd=qd, qdd=qdd)
     qd, qdd, f_ext, base = _lifted(qd, qdd, check_fext("rnea", f_ext, model.nq), base)
-    num = _Numbers(model)
-    return _stack(_inverse(model, num, _Xup(model, num, q), qd, qdd, base, gravity=gravity, f_ext=f_ext)[0])
+    num, Xup = _placed(model, q)
+    return _stack(_inverse(model, num, Xup, qd, qdd, base, gravity=gravity, f_ext=f_ext)[0])
 
 
 @differentiated_as(_world.joint_loads)
@@ -366,8 +373,7 @@ def joint_loads(
         raise ValueError(f"joint_loads: argument 'frame' is {frame!r}, expected one of {FRAMES}")
     q, qd, qdd = _vectors("joint_loads", model, q=q, qd=qd, qdd=qdd)
     qd, qdd, f_ext, base = _lifted(qd, qdd, check_fext("joint_loads", f_ext, model.nq), base)
-    num = _Numbers(model)
-    Xup = _Xup(model, num, q)
+    num, Xup = _placed(model, q)
     _, F = _inverse(model, num, Xup, qd, qdd, base, f_ext=f_ext)
     if frame == "proximal":
         F = [(s.matvec(R, n), s.matvec(R, f)) for (R, _), (n, f) in zip(Xup, F)]
@@ -447,8 +453,7 @@ def crba(model: Model, q):
     ``M_ji = M_ij``; zero elsewhere (branch-induced sparsity).
     """
     q = check_vector("crba", "q", q, model.nq)
-    num = _Numbers(model)
-    return _matrix(model, _crba(model, num, _Xup(model, num, q)))
+    return _matrix(model, _crba(model, *_placed(model, q)))
 
 
 def _ltdl(model: Model, H):
@@ -493,9 +498,8 @@ def mass_matrix_solve(model: Model, q, rhs):
             f"mass_matrix_solve: argument 'rhs' has shape {rhs.shape}, expected ({model.nq},) or ({model.nq}, k)"
         )
     (B,) = _lifted(rhs.reshape(model.nq, -1))
-    num = _Numbers(model)
     columns = [[B[i, c] for i in range(model.nq)] for c in range(B.shape[1])]
-    x = _solve_columns(model, _crba(model, num, _Xup(model, num, q)), columns)
+    x = _solve_columns(model, _crba(model, *_placed(model, q)), columns)
     return x.reshape(rhs.shape)
 
 
@@ -518,8 +522,7 @@ def bias_terms(model: Model, q, qd, base: BaseMotion | None = None):
     """
     q, qd = _vectors("bias_terms", model, q=q, qd=qd)
     qd, base = _lifted(qd, base)
-    num = _Numbers(model)
-    V, g = _bias(model, num, _Xup(model, num, q), qd, base)
+    V, g = _bias(model, *_placed(model, q), qd, base)
     x = _stack(V + g, (2, model.nq))
     return x[0], x[1]
 
@@ -536,8 +539,7 @@ def forward_dynamics(model: Model, q, qd, tau, base: BaseMotion | None = None):
     """``qdd = M^-1 (tau + V + g)`` by the tree-sparse ``L^T D L`` factorization of ``M``."""
     q, qd, tau = _vectors("forward_dynamics", model, q=q, qd=qd, tau=tau)
     qd, tau, base = _lifted(qd, tau, base)
-    num = _Numbers(model)
-    Xup = _Xup(model, num, q)
+    num, Xup = _placed(model, q)
     C = _inverse(model, num, Xup, qd, None, base)[0]  # -(V + g) = rnea(q, qd, 0) in one pass
     L, Dinv = _ltdl(model, _crba(model, num, Xup))
     return _stack(_solve(model, L, Dinv, [s.sub(tau[i], C[i]) for i in range(model.nq)]))

@@ -48,9 +48,9 @@ from .dynamics import (
     _crba,
     _lifted,
     _Numbers,
+    _placed,
     _solve_columns,
     _vectors,
-    _Xup,
     differentiated_as,
     mass_matrix_solve,
 )
@@ -78,8 +78,7 @@ def induced_accelerations(model: Model, q, qd, tau, base: BaseMotion | None = No
     """
     q, qd, tau = _vectors("induced_accelerations", model, q=q, qd=qd, tau=tau)
     qd, tau, base = _lifted(qd, tau, base)
-    num = _Numbers(model)
-    Xup = _Xup(model, num, q)
+    num, Xup = _placed(model, q)
     return _solve_columns(model, _crba(model, num, Xup), _sources(model, num, Xup, qd, tau, base))
 
 
@@ -222,7 +221,6 @@ def induced_and_component_accelerations(model: Model, q, qd, tau):
 def _induced_and_component(model: Model, q, qd, tau, vc):
     """``M^-1 [diag(tau), V, g, vc^T]`` with one factorization (fixed base)."""
     qd, tau, vc = _lifted(qd, tau, vc)
-    num = _Numbers(model)
-    Xup = _Xup(model, num, q)
+    num, Xup = _placed(model, q)
     columns = _sources(model, num, Xup, qd, tau, None) + _columns(vc)
     return _solve_columns(model, _crba(model, num, Xup), columns)
