@@ -33,7 +33,18 @@ Sections and keys (defaults in brackets):
     the start of the integrated contributions (the paper's Section 2.6); ``resimulation_start_s`` [-0.15]:
     the start of the forward re-simulation (Table 2).
 ``[ik]``
-    ``iterations`` [50]: Levenberg-Marquardt steps per frame at most.
+    ``markers`` [``"auto"``]: the markers the IK fits: ``"lab"``, the mapping's lab markers on their segments
+    (its ``[lab]`` section), after a subject calibration; ``"virtual"``, the seven virtual markers (the paper's
+    method); ``"auto"``, lab markers where the mapping has them. ``method`` [``"frames"``]: fit each frame
+    apart (Levenberg-Marquardt); ``"trajectory"`` (one fit of all frames with a smoothness prior,
+    :mod:`jaxthrow._trajectory`) is refused until the pipeline runs it; ``iterations`` [50]:
+    Levenberg-Marquardt steps per frame at most.
+``[calibration]`` (with lab markers; :mod:`jaxthrow.calibration`)
+    ``frames`` [60]: grid frames, evenly spaced over the window, fitted with the subject's lengths, shoulder
+    centre, elbow anatomy and marker offsets; ``iterations`` [100]; the prior's standard deviations:
+    ``marker_sd_mm`` [10] (a weight-1 marker's misfit: noise and skin motion), ``length_sd_mm`` [10] (shoulder
+    centre and arm lengths about the virtual markers' values), ``angle_sd_deg`` [10] (the elbow's axes and
+    carrying angle about a hinge normal to the humerus), ``offset_sd_mm`` [10] (each offset about its guess).
 """
 
 from __future__ import annotations
@@ -42,11 +53,21 @@ import dataclasses
 import os
 import tomllib
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 
 
-def _f(section: str, doc: str, default=None, **kw):
-    return field(default=default, metadata={"section": section, "doc": doc}, **kw)
+def _f(section: str, doc: str, default=None, key: str | None = None, **kw):
+    """A field of section ``[section]``, written ``key`` in TOML (default: the field's name)."""
+    return field(default=default, metadata={"section": section, "doc": doc, "key": key}, **kw)
+
+
+def _key(f) -> str:
+    return f.metadata["key"] or f.name
+
+
+IK_MARKERS = ("auto", "lab", "virtual")
+IK_METHODS = ("frames",)
 
 
 @dataclass(frozen=True)
@@ -74,7 +95,17 @@ class Config:
     end_s: float = _f("window", "analysed span to (s)", 0.05)
     integral_start_s: float = _f("window", "integrated contributions from (s)", -0.2)
     resimulation_start_s: float = _f("window", "forward re-simulation from (s)", -0.15)
+    ik_markers: str = _f("ik", '"lab" (the mapping\'s lab markers), "virtual" (the seven) or "auto"', "auto",
+                         key="markers")
+    ik_method: str = _f("ik", '"frames" (each frame apart)',
+                        "frames", key="method")
     iterations: int = _f("ik", "Levenberg-Marquardt steps per frame at most", 50)
+    calibration_frames: int = _f("calibration", "frames fitted with the subject's parameters", 60, key="frames")
+    calibration_iterations: int = _f("calibration", "Levenberg-Marquardt steps at most", 100, key="iterations")
+    marker_sd_mm: float = _f("calibration", "a weight-1 marker's expected misfit (mm)", 10.0)
+    length_sd_mm: float = _f("calibration", "shoulder centre and arm lengths about the measured (mm)", 10.0)
+    angle_sd_deg: float = _f("calibration", "elbow axes and carrying angle about a plain hinge (deg)", 10.0)
+    offset_sd_mm: float = _f("calibration", "marker offsets about their guesses (mm)", 10.0)
 
     def __post_init__(self):
         e = lambda msg: ValueError(f"config: {msg}")  # noqa: E731
@@ -122,6 +153,21 @@ class Config:
                 raise e(f"window.{k} = {getattr(self, k)} s is not on the {self.rate_hz:g} Hz grid through 0")
         if not isinstance(self.iterations, int) or self.iterations < 1:
             raise e(f"ik.iterations = {self.iterations!r}, expected a positive integer")
+        if self.ik_markers not in IK_MARKERS:
+            raise e(f"ik.markers = {self.ik_markers!r}, expected one of {', '.join(map(repr, IK_MARKERS))}")
+        if self.ik_method == "trajectory":
+            raise e("ik.method = 'trajectory' is not in the pipeline yet (jaxthrow._trajectory.fit_trajectory "
+                    "fits a trajectory on its own); use 'frames'")
+        if self.ik_method not in IK_METHODS:
+            raise e(f"ik.method = {self.ik_method!r}, expected one of {', '.join(map(repr, IK_METHODS))}")
+        for k in ("calibration_frames", "calibration_iterations"):
+            v = getattr(self, k)
+            if not isinstance(v, int) or isinstance(v, bool) or v < (4 if k == "calibration_frames" else 1):
+                key = "calibration." + k.removeprefix("calibration_")
+                raise e(f"{key} = {v!r}, expected an integer >= {4 if k == 'calibration_frames' else 1}")
+        for k in ("marker_sd_mm", "length_sd_mm", "angle_sd_deg", "offset_sd_mm"):
+            if not getattr(self, k) > 0:
+                raise e(f"calibration.{k} = {getattr(self, k)!r}, expected > 0")
 
     def fc_grid(self, fs: float) -> tuple[float, ...]:
         """The residual analysis's cutoffs (Hz) for a trial sampled at ``fs`` Hz."""
@@ -141,13 +187,13 @@ class Config:
                 lines += ["", f"[{section}]"]
             v = getattr(self, f.name)
             if v is None:
-                lines.append(f"# {f.name} = ...  # {f.metadata['doc']}")
+                lines.append(f"# {_key(f)} = ...  # {f.metadata['doc']}")
                 continue
             text = (
                 f'"{v}"' if isinstance(v, str) else f"[{', '.join(repr(x) for x in v)}]" if isinstance(v, tuple)
                 else repr(v)
             )  # fmt: skip
-            lines.append(f"{f.name} = {text}  # {f.metadata['doc']}")
+            lines.append(f"{_key(f)} = {text}  # {f.metadata['doc']}")
         return "\n".join(lines) + "\n"
 
 
@@ -158,12 +204,24 @@ def _types(f) -> tuple[type, ...]:
     }[f.type]  # fmt: skip
 
 
+def configs_dir() -> Path:
+    """The folder of the bundled configurations (``driveline``: Driveline's processing)."""
+    return Path(str(resources.files("jaxthrow") / "data" / "configs"))
+
+
 def load_config(path: str | os.PathLike | None = None, **overrides) -> Config:
-    """The :class:`Config` of a TOML file (``None``: the defaults), then ``overrides`` (field names).
+    """The :class:`Config` of a TOML file or of a bundled configuration's name (``"driveline"``; ``None``: the
+    defaults), then ``overrides`` (field names).
 
     An unknown section or key, a wrong type or a bad value raises ``ValueError`` naming the file and key.
     """
     values = {}
+    if isinstance(path, str) and not path.endswith(".toml") and os.sep not in path:
+        bundled = configs_dir() / f"{path}.toml"
+        if not bundled.is_file():
+            known = ", ".join(sorted(p.stem for p in configs_dir().glob("*.toml")))
+            raise ValueError(f"no bundled configuration {path!r} (bundled: {known}); or give a .toml path")
+        path = bundled
     if path is not None:
         path = Path(path)
         try:
@@ -172,7 +230,7 @@ def load_config(path: str | os.PathLike | None = None, **overrides) -> Config:
             raise ValueError(f"{path}: no such configuration file") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
             raise ValueError(f"{path}: not valid TOML ({e})") from None
-        fields = {(f.metadata["section"], f.name): f for f in dataclasses.fields(Config)}
+        fields = {(f.metadata["section"], _key(f)): f for f in dataclasses.fields(Config)}
         sections = {s for s, _ in fields}
         for section, table in data.items():
             if section not in sections or not isinstance(table, dict):
@@ -184,7 +242,7 @@ def load_config(path: str | os.PathLike | None = None, **overrides) -> Config:
                     raise ValueError(f"{path}: unknown key {section}.{key}; [{section}] has {', '.join(keys)}")
                 if isinstance(v, bool) or not isinstance(v, _types(f)):
                     raise ValueError(f"{path}: {section}.{key} = {v!r}: expected {f.metadata['doc']}")
-                values[key] = tuple(v) if isinstance(v, list) else v
+                values[f.name] = tuple(v) if isinstance(v, list) else v
     values.update(overrides)
     try:
         return Config(**values)

@@ -27,6 +27,10 @@ from .model import Model
 
 ITERATIONS = 50  # Levenberg-Marquardt steps per frame at most (accepted or rejected)
 TOL = 1e-10  # the Gauss-Newton step at convergence, rad or m (every DOF)
+# ... or converged when no step can lower the cost by more than this (squared weighted m): a frame whose DOFs are
+# nearly dependent (shoulder_IE and elbow_PS with the elbow straight) has a long Gauss-Newton step along the
+# dependent direction that moves no marker; it is at its optimum all the same.
+FTOL = 1e-18
 
 
 class IKResult(NamedTuple):
@@ -40,12 +44,34 @@ class IKResult(NamedTuple):
     iterations: jnp.ndarray
 
 
+def spd_solve(A, b):
+    """``x`` with ``A x = b`` for a small symmetric positive (semi-)definite ``A (n, n)``, ``b (n,)``: Cholesky,
+    unrolled into scalar operations. Under ``vmap`` over thousands of frames this is elementwise work that XLA
+    fuses, where a batched LAPACK solve inside a ``while_loop`` stalled (jax 0.10.2, more than ~200 frames in
+    one batch: the process sat idle). A non-positive pivot is clamped to 1e-300 (a huge step, rejected by the
+    caller's cost test)."""
+    n = A.shape[0]
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        L[j][j] = jnp.sqrt(jnp.maximum(A[j, j] - sum(L[j][k] ** 2 for k in range(j)), 1e-300))
+        for i in range(j + 1, n):
+            L[i][j] = (A[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = (b[i] - sum(L[i][k] * y[k] for k in range(i))) / L[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n))) / L[i][i]
+    return jnp.stack(x)
+
+
 def levenberg_marquardt(residual, q, iterations: int = ITERATIONS, tol: float = TOL):
     """Minimise ``|residual(q)|^2`` from ``q``: ``(q, steps, converged)``.
 
-    Each step first forms the Gauss-Newton step ``-(J^T J)^-1 J^T r``: below ``tol`` (rad or m) in every
-    DOF, it is taken and the fit has converged (the error is then ~ its square); else a Levenberg-Marquardt
-    step, kept if it does not raise the cost (to round-off).
+    Each step first forms the Gauss-Newton step ``dq = -(J^T J)^-1 J^T r``: below ``tol`` (rad or m) in every
+    DOF, or lowering the linearized cost ``|r|^2`` by less than ``FTOL`` (``-r^T J dq``: no step can move the
+    markers closer), it is taken and the fit has converged (the error is then ~ its square); else a
+    Levenberg-Marquardt step, kept if it does not raise the cost (to round-off).
     """
     jac = jax.jacfwd(residual)
     eps = 1e-14 * jnp.eye(q.shape[0])
@@ -57,9 +83,9 @@ def levenberg_marquardt(residual, q, iterations: int = ITERATIONS, tol: float = 
         q, lam, c, k, _ = s
         r, J = residual(q), jac(q)
         H, b = J.T @ J, J.T @ r
-        gn = -jnp.linalg.solve(H + eps, b)
-        done = jnp.max(jnp.abs(gn)) < tol
-        dq = jnp.where(done, gn, jnp.linalg.solve(H + lam * jnp.diag(jnp.diag(H)) + eps, -b))
+        gn = -spd_solve(H + eps, b)
+        done = (jnp.max(jnp.abs(gn)) < tol) | (-(b @ gn) < FTOL)
+        dq = jnp.where(done, gn, spd_solve(H + lam * jnp.diag(jnp.diag(H)) + eps, -b))
         rn = residual(q + dq)
         ok = (rn @ rn <= c * (1.0 + 1e-12)) | done  # not higher, to round-off
         q = jnp.where(ok, q + dq, q)
@@ -105,6 +131,8 @@ def _fit(model: Model, X, W, q0, iterations: int, tol: float) -> IKResult:
         e = 1e3 * jnp.linalg.norm(marker_positions(model, q) - x, axis=1)
         return q, IKResult(q, e, ok, k)
 
+    if q0.ndim == 2:  # every frame from its own start, all at once
+        return jax.vmap(lambda x, w, q: frame(q, (x, w))[1])(X, W, q0)
     return jax.lax.scan(frame, q0, (X, W))[1]
 
 
@@ -117,39 +145,65 @@ def tait_bryan(R, axes):
 
 
 def _unit(v):
-    return v / np.linalg.norm(v)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def initial_pose(model: Model, x: dict[str, np.ndarray]) -> np.ndarray:
-    """The analytic start pose ``(13,)`` of a fit, from one frame of virtual markers ``x[name] (3,)``."""
+def _tait_bryan(R, axes):
+    """:func:`tait_bryan` in NumPy over ``R (..., 3, 3)``."""
+    i, j, k = axes
+    e = 1.0 if (j - i) % 3 == 1 else -1.0
+    b = np.arcsin(np.clip(e * R[..., i, k], -1.0, 1.0))
+    return np.arctan2(-e * R[..., j, k], R[..., k, k]), b, np.arctan2(-e * R[..., i, j], R[..., i, i])
+
+
+def _columns(*c):
+    return np.stack(c, axis=-1)
+
+
+def initial_poses(model: Model, x: dict[str, np.ndarray]) -> np.ndarray:
+    """Analytic start poses ``(T, 13)`` of a fit from virtual markers ``x[name] (T, 3)``, unwrapped in time
+    (each angle continuous from frame to frame, so that frames fitted apart stay on one branch).
+
+    Trunk: origin T-LOW, Z towards T-UP, Y away from SHO; the shoulder from the upper arm (SHO -> ELB) and the
+    forearm's plane; the elbow and wrist from the forearm and hand directions."""
     i = model.dof_index
-    q = np.zeros(model.nq)
-    q[[i("trunk_FB"), i("trunk_RL"), i("trunk_UD")]] = x["T-LOW"]
+    x = {k: np.atleast_2d(np.asarray(v, dtype=np.float64)) for k, v in x.items()}
+    T = len(x["T-LOW"])
+    q = np.zeros((T, model.nq))
+    q[:, [i("trunk_FB"), i("trunk_RL"), i("trunk_UD")]] = x["T-LOW"]
     zt = _unit(x["T-UP"] - x["T-LOW"])
     lat = x["SHO"] - x["T-LOW"]
-    yt = -_unit(lat - (lat @ zt) * zt)
-    Rt = np.column_stack([np.cross(yt, zt), yt, zt])
-    q[[i("trunk_PA"), i("trunk_LM"), i("trunk_LR")]] = tait_bryan(Rt, (1, 0, 2))
+    yt = -_unit(lat - np.sum(lat * zt, -1, keepdims=True) * zt)
+    Rt = _columns(np.cross(yt, zt), yt, zt)
+    q[:, [i("trunk_PA"), i("trunk_LM"), i("trunk_LR")]] = np.stack(_tait_bryan(Rt, (1, 0, 2)), -1)
 
     wc = 0.5 * (x["WR-R"] + x["WR-U"])
     u, f = _unit(x["ELB"] - x["SHO"]), _unit(wc - x["ELB"])
     zu = _unit(np.cross(u, f))
-    Ru = np.column_stack([np.cross(-u, zu), -u, zu])
-    fe, minus_ed, ie = np.asarray(tait_bryan(Rt.T @ Ru, (2, 0, 1)))
-    q[[i("shoulder_FE"), i("shoulder_ED"), i("shoulder_IE")]] = fe, -minus_ed, ie
-    fu, ru = Ru.T @ f, Ru.T @ (x["WR-R"] - x["WR-U"])
-    ef = np.arctan2(fu[0], -fu[1])
-    ps = np.arctan2(ru[0] * np.cos(ef) + ru[1] * np.sin(ef), ru[2])
+    Ru = _columns(np.cross(-u, zu), -u, zu)
+    fe, minus_ed, ie = _tait_bryan(np.swapaxes(Rt, -1, -2) @ Ru, (2, 0, 1))
+    q[:, [i("shoulder_FE"), i("shoulder_ED"), i("shoulder_IE")]] = np.stack([fe, -minus_ed, ie], -1)
+    RuT = np.swapaxes(Ru, -1, -2)
+    fu, ru = (RuT @ f[..., None])[..., 0], (RuT @ (x["WR-R"] - x["WR-U"])[..., None])[..., 0]
+    ef = np.arctan2(fu[:, 0], -fu[:, 1])
+    ps = np.arctan2(ru[:, 0] * np.cos(ef) + ru[:, 1] * np.sin(ef), ru[:, 2])
     ce, se, cp, sp = np.cos(ef), np.sin(ef), np.cos(ps), np.sin(ps)
-    Rf = (
-        Ru
-        @ np.array([[ce, -se, 0], [se, ce, 0], [0, 0, 1]])
-        @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    )
-    h = Rf.T @ _unit(x["MP"] - wc)
-    q[[i("elbow_EF"), i("elbow_PS")]] = ef, ps
-    q[[i("wrist_FE"), i("wrist_UR")]] = np.arctan2(h[0], -h[1]), np.arcsin(-h[2])
+    o, z = np.ones(T), np.zeros(T)
+    Re = np.stack([np.stack([ce, -se, z], -1), np.stack([se, ce, z], -1), np.stack([z, z, o], -1)], -2)
+    Rp = np.stack([np.stack([cp, z, sp], -1), np.stack([z, o, z], -1), np.stack([-sp, z, cp], -1)], -2)
+    Rf = Ru @ Re @ Rp
+    h = (np.swapaxes(Rf, -1, -2) @ _unit(x["MP"] - wc)[..., None])[..., 0]
+    q[:, [i("elbow_EF"), i("elbow_PS")]] = np.stack([ef, ps], -1)
+    q[:, [i("wrist_FE"), i("wrist_UR")]] = np.stack([np.arctan2(h[:, 0], -h[:, 1]), np.arcsin(-h[:, 2])], -1)
+    rot = np.array([t != "prismatic" for t in model.joint_types])
+    q[:, rot] = np.unwrap(q[:, rot], axis=0)
     return q
+
+
+def initial_pose(model: Model, x: dict[str, np.ndarray]) -> np.ndarray:
+    """The analytic start pose ``(13,)`` of a fit, from one frame of virtual markers ``x[name] (3,)``
+    (:func:`initial_poses` of that frame)."""
+    return initial_poses(model, x)[0]
 
 
 def inverse_kinematics(
@@ -166,6 +220,8 @@ def inverse_kinematics(
     ``weights``: ``(n_markers,)`` or ``(T, n_markers)``, non-negative (default 1). ``q0 (nq,)``: the start
     of the first frame (default: the analytic pose of :func:`initial_pose` from the first
     frame, for the 13-DOF model and concrete markers); each later frame starts at the one before.
+    ``q0 (T, nq)``: each frame's own start (e.g. :func:`initial_poses`, or a calibration's poses
+    interpolated), and the frames are solved all at once (``vmap``), not one after the other.
     ``labels``: the names of the columns of ``markers`` (e.g. ``trial.labels``), reordered to the model's.
     At most ``iterations`` Levenberg-Marquardt steps per frame, converged when the Gauss-Newton step is
     below ``tol`` (rad or m) in every DOF.
@@ -196,8 +252,8 @@ def inverse_kinematics(
             raise ValueError(f"{fn}: q0 is needed when the markers are traced (under jit, vmap or grad)")
         q0 = initial_pose(model, dict(zip(names, np.asarray(X[0]))))
     q0 = jnp.asarray(q0, dtype=jnp.float64)
-    if q0.shape != (model.nq,):
-        raise ValueError(f"{fn}: q0 has shape {q0.shape}, expected ({model.nq},)")
+    if q0.shape not in ((model.nq,), (T, model.nq)):
+        raise ValueError(f"{fn}: q0 has shape {q0.shape}, expected ({model.nq},) or ({T}, {model.nq})")
     X = eqx.error_if(X, jnp.isnan(X).any(), f"{fn}: markers contain NaN (fill or drop gaps first)")
     W = eqx.error_if(W, (W < 0).any() | jnp.isnan(W).any(), f"{fn}: weights must be finite and >= 0")
     return _fit(model, X, W, q0, iterations, tol)

@@ -38,7 +38,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .io.c3d import UNITS, Trial
-from .models import HIRASHIMA_MARKERS
+from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, SEGMENT_BODIES
 
 HANDEDNESS = ("right", "left")
 RULE_KEYS = {
@@ -47,6 +47,17 @@ RULE_KEYS = {
     "joint_centre": ("marker", "width", "axis", "fraction"),
 }
 _AXES = {f"{s}{a}": (1.0 if s == "+" else -1.0) * np.eye(3)[i] for s in "+-" for i, a in enumerate("xyz")}
+
+
+class LabMarker(NamedTuple):
+    """A lab marker fitted directly (``[lab]``): ``name`` (with ``{S}``/``{O}``), the ``body`` (joint name) of
+    the segment that carries it, its ``offset`` in that body's frame (m) as given, or ``None`` (estimated from
+    the data), and its IK ``weight``."""
+
+    name: str
+    body: str
+    offset: tuple[float, float, float] | None
+    weight: float
 
 
 class Rule(NamedTuple):
@@ -74,6 +85,7 @@ class MarkerMapping:
     wrist: tuple[str, ...]
     ratio: float
     rules: dict[str, Rule]
+    lab_markers: tuple[LabMarker, ...] = ()
 
     @property
     def rotation(self) -> np.ndarray:
@@ -83,11 +95,19 @@ class MarkerMapping:
 
 
 class VirtualMarkers(NamedTuple):
-    """The model's virtual markers ``markers[name] (T, 3)`` (m, model frame, right-handed thrower) and
-    the thrower's ``handedness`` (``"right"``/``"left"``; a left-hander's markers are mirrored)."""
+    """The model's virtual markers ``markers[name] (T, 3)`` (m, model frame, right-handed thrower), the
+    thrower's ``handedness`` (``"right"``/``"left"``; a left-hander's markers are mirrored), and the mapping's
+    lab markers ``lab[name] (T, 3)`` in the same frame, named as a right-hander's (``{S}`` -> R, ``{O}`` -> L:
+    a mirrored left-hander's LELB is ``RELB``)."""
 
     markers: dict[str, np.ndarray]
     handedness: str
+    lab: dict[str, np.ndarray] = {}
+
+
+def lab_name(template: str) -> str:
+    """A ``[lab]`` marker's name in the model: the right-hander's (``{S}`` -> R, ``{O}`` -> L)."""
+    return template.format(S="R", O="L")
 
 
 def mappings_dir() -> Path:
@@ -145,9 +165,9 @@ def load_mapping(path_or_name: str | os.PathLike = "driveline") -> MarkerMapping
         doc = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"{path}: not valid TOML ({e})") from None
-    extra = sorted(set(doc) - {"meta", "handedness", "markers"})
+    extra = sorted(set(doc) - {"meta", "handedness", "markers", "lab"})
     if extra:
-        raise ValueError(f"{path}: unknown section [{extra[0]}], expected meta, handedness, markers")
+        raise ValueError(f"{path}: unknown section [{extra[0]}], expected meta, handedness, markers, lab")
     for section in ("meta", "handedness", "markers"):
         if not isinstance(doc.get(section), dict):
             raise ValueError(f"{path}: missing section [{section}]")  # noqa: TRY004
@@ -203,7 +223,44 @@ def load_mapping(path_or_name: str | os.PathLike = "driveline") -> MarkerMapping
                 f"{path}: markers.{v}.axis is {list(rule.axis)}, expected [from, to], two virtual markers "
                 "given by 'marker' or 'mid' rules"
             )
-    return MarkerMapping(path, name, lab, units, target, up, frame, wrist, ratio, rules)
+    return MarkerMapping(path, name, lab, units, target, up, frame, wrist, ratio, rules, _lab(path, doc.get("lab", {})))
+
+
+def _lab(path: Path, table) -> tuple[LabMarker, ...]:
+    """The ``[lab]`` section: ``NAME = { segment = "upper_arm", offset = [x, y, z], weight = w }``."""
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: [lab] is {table!r}, expected a table of lab markers")  # noqa: TRY004
+    segments = {**SEGMENT_BODIES, **{d: d for d in HIRASHIMA_DOFS}}
+    out = []
+    for name, spec in table.items():
+        sec = f"lab.{name}"
+        (name,) = _names(path, sec, [name], 1)
+        spec = _get(path, table, "lab", name, dict)
+        extra = sorted(set(spec) - {"segment", "offset", "weight"})
+        if extra:
+            raise ValueError(f"{path}: unknown key {sec}.{extra[0]}, expected segment, offset, weight")
+        seg = _get(path, spec, sec, "segment", str)
+        if seg not in segments:
+            raise ValueError(
+                f"{path}: {sec}.segment is {seg!r}, expected a segment ({', '.join(SEGMENT_BODIES)}) or a joint name"
+            )
+        offset = spec.get("offset", ["auto"] * 3)
+
+        def number(v):
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+        if not (isinstance(offset, list) and len(offset) == 3 and all(number(v) or v == "auto" for v in offset)):
+            raise ValueError(
+                f"{path}: {sec}.offset is {offset!r}, expected [x, y, z]: each a number (m) or \"auto\""
+            )
+        offset = tuple(None if v == "auto" else float(v) for v in offset)
+        weight = _get(path, spec, sec, "weight", float) if "weight" in spec else 1.0
+        if not (math.isfinite(weight) and weight > 0):
+            raise ValueError(f"{path}: {sec}.weight is {weight!r}, expected a number > 0")
+        if lab_name(name) in HIRASHIMA_MARKERS or any(lab_name(m.name) == lab_name(name) for m in out):
+            raise ValueError(f"{path}: {sec}: the name {lab_name(name)!r} is already taken")
+        out.append(LabMarker(name, segments[seg], offset, weight))
+    return tuple(out)
 
 
 def _mapping(mapping: str | os.PathLike | MarkerMapping) -> MarkerMapping:
@@ -278,9 +335,11 @@ def map_markers(
                 )
             width = np.linalg.norm(x[1] - x[2], axis=1)
             out[name] = x[0] - (rule.fraction * width / n)[:, None] * axis
+    lab = {lab_name(m.name): _source(trial, m.name.format(**side)).copy() for m in mp.lab_markers}
     out = {k: out[k] if np.array_equal(R, np.eye(3)) else out[k] @ R.T for k in mp.rules}
+    lab = {k: x if np.array_equal(R, np.eye(3)) else x @ R.T for k, x in lab.items()}
     if handedness == "left":
-        for x in out.values():
+        for x in (*out.values(), *lab.values()):
             x[:, 1] *= -1.0
 
     v = np.gradient(out["MP"], 1.0 / trial.rate, axis=0)
@@ -290,4 +349,4 @@ def map_markers(
             f"{trial.path}: at its peak speed (frame {k}) the hand moves along {np.round(v[k], 1).tolist()} "
             f"m/s (model axes), expected {mp.target} toward the target ({mp.frame})"
         )
-    return VirtualMarkers(out, handedness)
+    return VirtualMarkers(out, handedness, lab)

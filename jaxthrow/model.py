@@ -14,6 +14,7 @@ the axis is in body ``i``'s coordinates. This is the URDF convention (``<origin>
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field as dc_field
 from typing import Sequence
 
@@ -100,6 +101,27 @@ class Model(eqx.Module):
 
     def marker_index(self, name: str) -> int:
         return _index(self.marker_names, name, "marker")
+
+    def with_markers(self, points: Sequence[Point]) -> "Model":
+        """This model with ``points`` appended to its markers (e.g. a lab's markers on their segments).
+
+        ``ValueError`` naming the point for a name the model already has or an unknown body (a joint name).
+        """
+        names, bodies, offsets = list(self.marker_names), list(self.marker_body), [self.marker_offset]
+        for p in points:
+            if p.name in names:
+                raise ValueError(f"point {p.name!r}: duplicate point name")
+            if p.body not in self.dof_names:
+                raise ValueError(f"point {p.name!r}: unknown body {p.body!r} (a joint name: {', '.join(self.dof_names)})")
+            names.append(p.name)
+            bodies.append(self.dof_names.index(p.body))
+            offsets.append(jnp.asarray(_vector(p.offset, (3,), f"point {p.name!r} offset"))[None])
+        return dataclasses.replace(
+            self,
+            marker_offset=jnp.concatenate(offsets).reshape(-1, 3),
+            marker_names=tuple(names),
+            marker_body=tuple(bodies),
+        )
 
     def body_inertias(self):
         """Per-body ``(m (nq,), h (nq, 3), Io (nq, 3, 3))`` about each body origin, summing its segments."""

@@ -52,6 +52,8 @@ HIRASHIMA_DOFS = (
     "shoulder_FE", "shoulder_ED", "shoulder_IE", "elbow_EF", "elbow_PS", "wrist_FE", "wrist_UR",
 )  # fmt: skip
 HIRASHIMA_MARKERS = ("T-LOW", "T-UP", "SHO", "ELB", "WR-R", "WR-U", "MP")
+# The body (joint name) that carries each segment of the 13-DOF model: where a lab marker on that segment sits.
+SEGMENT_BODIES = {"trunk": "trunk_LR", "upper_arm": "shoulder_IE", "forearm": "elbow_PS", "hand": "wrist_UR"}
 BALL_MASS = 0.145
 
 # Endpoint definitions that the model's markers measure, per segment, in order of preference: the first one
@@ -68,6 +70,12 @@ _ENDPOINTS = {
     "forearm": (("EJC", "WJC"),),
     "hand": (("WJC", "MET3"),),
 }
+
+
+def rot_x(a: float) -> np.ndarray:
+    """The rotation ``(3, 3)`` by ``a`` rad about X."""
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def _limb(table: Table, name, body, sex, body_mass, length, proximal, direction):
@@ -102,6 +110,8 @@ def hirashima2008(
     gravity=(0.0, 0.0, -9.80665),
     bsip: str | os.PathLike | Table = "de_leva",
     sex: str = "male",
+    shoulder_position=None,
+    carrying_angle: float = 0.0,
 ) -> Model:
     """The 13-DOF throwing model (4 segments + ball) for a right-handed thrower.
 
@@ -115,6 +125,12 @@ def hirashima2008(
     with its CoM measured from T-LOW up the trunk; see ``_ENDPOINTS``). The ball (``ball_mass`` kg, ``None``
     after release) is a point mass at ``ball_offset`` in the hand frame, a segment of its own on the hand's
     body.
+    ``shoulder_position`` (3,): the shoulder joint centre in the trunk frame (m), in place of
+    ``(0, -shoulder_offset, h)`` (a calibrated subject's, :mod:`jaxthrow.calibration`); the trunk's length
+    for its segment parameters is then its vertical component. ``carrying_angle`` (rad): the forearm's long
+    axis (and so its pronation axis, centre of mass and the wrist) tilted out of the plane normal to the
+    flexion axis, toward the upper arm's +Z (lateral in the model's pose; 10-15 deg in adults):
+    the ``elbow_PS`` joint is placed at ``Rx(-carrying_angle)`` in the flexed upper arm.
     Defaults: a typical adult pitcher (1.88 m, 88 kg), male, de Leva.
     """
     lengths = {"trunk_length": trunk_length, "upper_arm_length": upper_arm_length,
@@ -128,8 +144,17 @@ def hirashima2008(
             f"= {trunk_length}"
         )
     table = bsip if isinstance(bsip, Table) else load_table(bsip)
-    zs = float(np.sqrt(trunk_length**2 - shoulder_offset**2))
-    sho = (0.0, -shoulder_offset, zs)
+    if shoulder_position is None:
+        zs = float(np.sqrt(trunk_length**2 - shoulder_offset**2))
+        sho = (0.0, -shoulder_offset, zs)
+    else:
+        sho = tuple(float(v) for v in np.asarray(shoulder_position, dtype=np.float64).reshape(3))
+        zs = sho[2]
+        if not (zs > 0 and sho[1] < 0):
+            raise ValueError(
+                f"hirashima2008: shoulder_position = {list(sho)}, expected above (z > 0) and to the right "
+                "(y < 0) of T-LOW in the trunk frame"
+            )
     down = (0.0, -1.0, 0.0)
     origin = (0.0, 0.0, 0.0)
     J = Joint
@@ -144,7 +169,7 @@ def hirashima2008(
         J("shoulder_ED", "shoulder_FE", REVOLUTE, (-1, 0, 0)),
         J("shoulder_IE", "shoulder_ED", REVOLUTE, (0, 1, 0)),
         J("elbow_EF", "shoulder_IE", REVOLUTE, (0, 0, 1), (0, -upper_arm_length, 0)),
-        J("elbow_PS", "elbow_EF", REVOLUTE, (0, 1, 0)),
+        J("elbow_PS", "elbow_EF", REVOLUTE, (0, 1, 0), rotation=rot_x(-carrying_angle)),
         J("wrist_FE", "elbow_PS", REVOLUTE, (0, 0, 1), (0, -forearm_length, 0)),
         J("wrist_UR", "wrist_FE", REVOLUTE, (1, 0, 0)),
     ]

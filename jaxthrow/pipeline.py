@@ -2,8 +2,8 @@
 
 Stages (the paper's Section 2; every choice in a :class:`jaxthrow.config.Config`):
 
-1. **Markers** (NumPy, at the boundary): the lab's markers mapped to the model's virtual markers
-   (:func:`jaxthrow.mapping.map_markers`; left-handers mirrored).
+1. **Markers** (NumPy, at the boundary): the lab's markers mapped to the model's virtual markers, and the
+   mapping's lab markers taken as they are (:func:`jaxthrow.mapping.map_markers`; left-handers mirrored).
 2. **Filter**: each virtual marker low-passed by the zero-lag Butterworth filter at its own cutoff from
    Winter's residual analysis (pooled over its 3 coordinates), or at a fixed cutoff. With
    ``filter.domain = "angles"`` the IK fits the unfiltered markers instead and the joint coordinates are
@@ -13,10 +13,15 @@ Stages (the paper's Section 2; every choice in a :class:`jaxthrow.config.Config`
 4. **Resample**: not-a-knot cubic splines of the filtered markers evaluated on a fixed grid around release,
    ``start_s .. end_s`` at ``rate_hz`` (the paper: 2000 Hz). Every trial gets the same grid length, so one
    compiled analysis serves every trial (no padding needed; a trial that does not cover the window is refused).
-5. **Subject model** from the resampled markers (:func:`jaxthrow.models.hirashima2008_from_markers`; segment
-   lengths are medians over the window).
-6. **IK** at every grid frame (:func:`jaxthrow.inverse_kinematics`), then ``qd``, ``qdd`` from a not-a-knot
-   spline through ``q``.
+5. **Subject model** from the resampled virtual markers (:func:`jaxthrow.models.hirashima2008_from_markers`;
+   segment lengths are medians over the window) and start poses (:func:`jaxthrow.ik.initial_poses`). With lab
+   markers (``ik.markers``), the **subject calibration** (:func:`calibrate_subject`): the lab markers' offsets
+   guessed in their segments, then the shoulder centre, arm lengths, elbow anatomy, offsets and the poses of
+   ``calibration.frames`` frames fitted together (:func:`jaxthrow.calibration.calibrate`), and the model rebuilt
+   with them (its segment parameters scaled to the calibrated lengths).
+6. **IK** at every grid frame (:func:`jaxthrow.inverse_kinematics`: with lab markers, the lab markers
+   weighted as the mapping says, every frame at once from the calibration's poses interpolated; with virtual
+   markers frame after frame), then ``qd``, ``qdd`` from a not-a-knot spline through ``q``.
 7. **Dynamics** per frame, the ball in the hand before release and gone from 0 ms on: generalized forces
    (RNEA), joint loads and the clinical moments, induced accelerations (15 sources), the 15 velocity
    components and the accelerations they induce, the hand's speed.
@@ -39,15 +44,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import calibration, isb
 from .config import Config
 from .dynamics import assume_structure, common_structure, joint_loads, rnea
 from .iaa import induced_and_component_accelerations
-from .ik import initial_pose, inverse_kinematics
+from .ik import initial_poses, inverse_kinematics
 from .io.c3d import Trial
 from .kinematics import BaseMotion, forward_kinematics, marker_positions
-from .mapping import map_markers
-from .model import Model
-from .models import HIRASHIMA_MARKERS, hirashima2008_from_markers, release_ball
+from .mapping import MarkerMapping, lab_name, load_mapping, map_markers
+from .model import Model, Point
+from .models import HIRASHIMA_MARKERS, hirashima2008, hirashima2008_from_markers, release_ball
 from .results import Results, trial_dataset
 from .signal import filtfilt, residual_cutoff, spline_eval, spline_fit
 from .simulate import marker_errors_mm, resimulate
@@ -60,12 +66,17 @@ CLINICAL_DOFS = {
     7: ("shoulder_AA", "elbow_PS", "elbow_FE", "elbow_FE"),
 }
 RESIM_DT = 0.25e-3  # the paper's RK4 step (s)
+GIVEN_OFFSET_SD = 1e-3  # m: how closely the calibration holds a lab marker's offset coordinate that its mapping gives
 
 
 class Prepared(NamedTuple):
-    """One trial after stages 1-5 (NumPy): the virtual markers on the analysis grid ``markers (T, 7, 3)`` (m),
-    the subject ``model``, per-marker ``cutoff_hz (7,)``, ``release_time_s`` (from the trial's first frame),
-    ``handedness``, ``body_mass_kg`` and a ``q0 (13,)`` start pose."""
+    """One trial after stages 1-5 (NumPy): the measured markers on the analysis grid ``markers (T, nm, 3)`` (m,
+    order of ``model.marker_names``: the seven virtual markers, then the lab markers), the subject ``model``,
+    per-marker ``cutoff_hz (nm,)``, ``release_time_s`` (from the trial's first frame), ``handedness``,
+    ``body_mass_kg``, the IK's start ``q0`` (``(T, 13)`` every frame's, or ``(13,)`` the first frame's), the
+    markers' IK ``weights (nm,)``, the subject ``calibration`` (``None`` without lab markers) and ``driveline``,
+    Driveline's three arm metrics from the lab markers (:func:`jaxthrow.isb.driveline_metrics`; ``None`` where
+    the mapping lacks their markers)."""
 
     trial: Trial
     markers: np.ndarray
@@ -75,6 +86,9 @@ class Prepared(NamedTuple):
     handedness: str
     body_mass_kg: float
     q0: np.ndarray
+    weights: np.ndarray
+    calibration: calibration.Calibration | None = None
+    driveline: isb.DrivelineMetrics | None = None
 
 
 @eqx.filter_jit
@@ -96,6 +110,13 @@ def _resample(t, X, t_new):
     return spline_eval(s, t_new), spline_eval(s, t_new, 1)
 
 
+def _lab_markers(config: Config, mp: MarkerMapping, where: str) -> bool:
+    """Whether the IK fits the mapping's lab markers (``ik.markers``)."""
+    if config.ik_markers == "lab" and not mp.lab_markers:
+        raise ValueError(f"{where}: ik.markers = 'lab', but the mapping {mp.path} has no [lab] section")
+    return config.ik_markers == "lab" or (config.ik_markers == "auto" and bool(mp.lab_markers))
+
+
 def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     """Stages 1-5 of one trial. Raises ``ValueError`` naming the file for every user-facing problem."""
     where = str(trial.path)
@@ -103,9 +124,11 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     if mass is None:
         raise ValueError(f"{where}: body mass unknown (no metadata); set subject.body_mass_kg or --body-mass")
     hand = None if config.handedness == "auto" else config.handedness
-    vm = map_markers(trial, hand, mapping=config.mapping)
-    names = HIRASHIMA_MARKERS
-    X = np.stack([vm.markers[n] for n in names], axis=1)
+    mp = load_mapping(config.mapping)
+    lab = _lab_markers(config, mp, where)
+    vm = map_markers(trial, hand, mapping=mp)
+    names = HIRASHIMA_MARKERS + (tuple(vm.lab) if lab else ())
+    X = np.stack([vm.markers[n] for n in HIRASHIMA_MARKERS] + [vm.lab[n] for n in names[7:]], axis=1)
     fs = float(trial.rate)
     need = 3 * (config.order + 1) + 1
     if trial.n_frames < max(need, 4):
@@ -128,8 +151,8 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
             raise ValueError(f"{where}: release.method = 'metadata' but the trial has no release_time_s")
         release = float(trial.metadata["release_time_s"])
     else:
-        if config.marker not in names:
-            raise ValueError(f"release.marker = {config.marker!r}, expected one of {', '.join(names)}")
+        if config.marker not in HIRASHIMA_MARKERS:
+            raise ValueError(f"release.marker = {config.marker!r}, expected one of {', '.join(HIRASHIMA_MARKERS)}")
         fine = np.arange(0.0, t[-1], 1.0 / config.rate_hz)
         _, v = _resample(t, Xf[:, names.index(config.marker)], fine)
         k = int(np.argmax(np.linalg.norm(np.asarray(v), axis=1)))
@@ -142,14 +165,89 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
             f"{t[0]:.3f} .. {t[-1]:.3f} s"
         )
     Xw = np.asarray(_resample(t, Xf, grid)[0])
+    virtual = dict(zip(HIRASHIMA_MARKERS, np.moveaxis(Xw[:, :7], 1, 0)))
     model = hirashima2008_from_markers(
-        dict(zip(names, np.moveaxis(Xw, 1, 0))), mass, bsip=config.bsip, sex=config.sex,
-        ball_mass=config.ball_mass_kg,
-    )  # fmt: skip
-    q0 = initial_pose(model, dict(zip(names, Xw[0])))
+        virtual, mass, bsip=config.bsip, sex=config.sex, ball_mass=config.ball_mass_kg
+    )
+    q0 = initial_poses(model, virtual)
+    cal = None
+    if lab:
+        spec = {lab_name(m.name): m for m in mp.lab_markers}
+        model, q0, cal = calibrate_subject(
+            model, Xw, q0, [spec[n] for n in names[7:]], grid - release, config, float(mass), where
+        )
+        weights = np.array([0.0] * 7 + [spec[n].weight for n in names[7:]])
+    else:
+        q0, weights = q0[0], np.ones(7)
     if config.domain == "angles":  # the IK fits the unfiltered markers; _core filters q
         Xw, fc = np.asarray(_resample(t, X, grid)[0]), np.full(len(names), np.nan)
-    return Prepared(trial, Xw, model, fc, release, vm.handedness, float(mass), q0)
+    driveline = None
+    if set(isb.MARKERS) <= set(vm.lab):
+        angles = isb.driveline_angles({n: vm.lab[n] for n in isb.MARKERS}, fs)
+        driveline = isb.DrivelineMetrics(*(float(x) for x in isb.driveline_metrics(angles, fs, release)))
+    return Prepared(trial, Xw, model, fc, release, vm.handedness, float(mass), q0, weights, cal, driveline)
+
+
+def calibrate_subject(model: Model, X, q_init, lab, t, config: Config, body_mass: float, where: str = "calibration"):
+    """Stage 5's subject calibration: ``(model, q0 (T, 13), calibration)``.
+
+    ``model``: the subject's 13-DOF model from its virtual markers; ``X (T, 7 + nl, 3)`` the virtual, then the
+    lab markers on the grid ``t (T,)``; ``q_init (T, 13)`` start poses (:func:`jaxthrow.ik.initial_poses`);
+    ``lab``: the ``nl`` lab markers' :class:`jaxthrow.mapping.LabMarker` s; ``body_mass`` (kg). Each
+    coordinate of a lab marker's offset is its mapping's (held to ``GIVEN_OFFSET_SD``), or the mean of its
+    place in its body over the frames (weighted by ``sin^2`` of the elbow's
+    flexion, where the start poses' humeral twist, taken from the forearm's plane, is well defined). Then
+    :func:`jaxthrow.calibration.calibrate` on ``calibration.frames`` frames evenly spaced over the grid, and the
+    model rebuilt at the calibrated lengths (its segment parameters scaled to them), with the calibrated elbow
+    axes and offsets. ``q0``: the calibration's poses, splined onto the grid. ``ValueError`` naming ``where``
+    if the calibration does not converge.
+    """
+    names = tuple(model.marker_names) + tuple(lab_name(m.name) for m in lab)
+    guess = model.with_markers([Point(n, m.body) for n, m in zip(names[7:], lab)])
+    ef = np.sin(q_init[:, model.dof_index("elbow_EF")]) ** 2
+    offset = np.array(calibration.estimate_offsets(guess, X, q_init, ef + 1e-6))
+    sd = np.full(offset.shape, 1e-3 * config.offset_sd_mm)
+    for k, m in enumerate(lab):
+        given = np.array([v is not None for v in m.offset])
+        offset[7 + k, given] = [v for v in m.offset if v is not None]
+        sd[7 + k, given] = GIVEN_OFFSET_SD
+    offset[:7] = np.asarray(model.marker_offset)
+    guess = eqx.tree_at(lambda m: m.marker_offset, guess, jnp.asarray(offset))
+    weights = np.array([0.0] * 7 + [m.weight for m in lab])
+    idx = np.unique(np.linspace(0, len(t) - 1, config.calibration_frames).round().astype(int))
+    prior = calibration.Prior(
+        1e-3 * config.marker_sd_mm, 1e-3 * config.length_sd_mm, np.deg2rad(config.angle_sd_deg),
+        sd,
+    )  # fmt: skip
+    cal = calibration.calibrate(guess, X[idx], weights, q_init[idx], prior, config.calibration_iterations)
+    cal = jax.tree.map(np.asarray, cal)
+    if not cal.converged:
+        worst = int(np.argmax(cal.rms_mm * (weights > 0)))
+        raise ValueError(
+            f"{where}: the subject calibration did not converge in {int(cal.iterations)} steps (worst marker "
+            f"{names[worst]}: {cal.rms_mm[worst]:.1f} mm RMS); check the mapping's [lab] segments, or raise "
+            "calibration.iterations"
+        )
+    i = model.marker_index
+    fresh = hirashima2008(
+        body_mass,
+        trunk_length=float(np.linalg.norm(cal.shoulder_position)),
+        shoulder_offset=0.0,
+        shoulder_position=cal.shoulder_position,
+        upper_arm_length=float(cal.upper_arm_length),
+        forearm_length=float(cal.forearm_length),
+        hand_length=-float(model.marker_offset[i("MP"), 1]),
+        wrist_width=2.0 * float(model.marker_offset[i("WR-R"), 2]),
+        carrying_angle=float(cal.carrying_angle),
+        ball_mass=config.ball_mass_kg,
+        bsip=config.bsip,
+        sex=config.sex,
+    ).with_markers([Point(n, m.body, cal.marker_offset[7 + k]) for k, (n, m) in enumerate(zip(names[7:], lab))])
+    theta = np.array(calibration.parameters(fresh))
+    theta[: calibration.N_SUBJECT] = np.asarray(calibration.parameters(cal.model))[: calibration.N_SUBJECT]
+    fitted = calibration.with_parameters(fresh, jnp.asarray(theta))
+    q0 = np.asarray(_resample(t[idx], cal.q, t)[0])
+    return fitted, q0, cal
 
 
 class Analysis(NamedTuple):
@@ -232,12 +330,13 @@ def _index(t0: float, rate: float, x: float) -> int:
     return int(round((x - t0) * rate))
 
 
-def _core(model: Model, X, q0, t0: float, rate: float, integral_start: float, resim_start: float,
+def _core(model: Model, X, q0, W, t0: float, rate: float, integral_start: float, resim_start: float,
           iterations: int, q_cutoff: float, order: int) -> Analysis:  # fmt: skip
-    """Stages 6-8 on the grid ``t0 + k / rate`` (s from release) of the markers ``X (T, 7, 3)``; ``q_cutoff``
-    (Hz): the low-pass of the joint coordinates after IK (0: none, the markers were filtered)."""
+    """Stages 6-8 on the grid ``t0 + k / rate`` (s from release) of the markers ``X (T, nm, 3)`` weighted
+    ``W (nm,)`` from ``q0`` (:class:`Prepared`); ``q_cutoff`` (Hz): the low-pass of the joint coordinates after
+    IK (0: none, the markers were filtered)."""
     t = (round(t0 * rate) + np.arange(X.shape[0])) / rate
-    ik = inverse_kinematics(model, X, q0=q0, iterations=iterations)
+    ik = inverse_kinematics(model, X, weights=W, q0=q0, iterations=iterations)
     q, residual = ik.q, ik.residual_mm
     if q_cutoff > 0:
         q = filtfilt(q, q_cutoff, rate, order)
@@ -270,15 +369,15 @@ def _core(model: Model, X, q0, t0: float, rate: float, integral_start: float, re
     )  # fmt: skip
 
 
-def _assuming(model: Model, X, q0, *args):
+def _assuming(model: Model, X, q0, W, *args):
     """:func:`_core`, its dynamics folded by the subjects' common structure (the last of ``args``,
     :func:`jaxthrow.dynamics.common_structure`): the models are traced (vmapped), their numbers not known."""
     with assume_structure(args[-1]):
-        return _core(model, X, q0, *args[:-1])
+        return _core(model, X, q0, W, *args[:-1])
 
 
 _A = eqx.if_array(0)
-_batch = eqx.filter_jit(eqx.filter_vmap(_assuming, in_axes=(_A, _A, _A) + (None,) * 8))
+_batch = eqx.filter_jit(eqx.filter_vmap(_assuming, in_axes=(_A, _A, _A, _A) + (None,) * 8))
 
 
 def _stack(items):
@@ -305,7 +404,8 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
         n = len(part)
         part = part + [part[0]] * (chunk - n)
         a = _batch(_stack([p.model for p in part]), jnp.asarray(np.stack([p.markers for p in part])),
-                   jnp.asarray(np.stack([p.q0 for p in part])), *static, known)  # fmt: skip
+                   jnp.asarray(np.stack([p.q0 for p in part])), jnp.asarray(np.stack([p.weights for p in part])),
+                   *static, known)  # fmt: skip
         a = jax.tree.map(np.asarray, a)
         return [Analysis(*(x[k] for x in a)) for k in range(n)]
 

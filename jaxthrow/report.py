@@ -102,16 +102,23 @@ def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str
         f"{' (mirrored)' if ds.attrs['handedness'] == 'left' else ''}, body mass {ds.attrs['body_mass_kg']:.1f} kg; "
         f"release at {ds.attrs['release_time_s']:.4f} s in the file.",
         "",
-        f"Filter: {ds.attrs.get('filter', 'markers')}. Cutoffs (Hz) and marker fit (mm):",
+        f"Filter: {ds.attrs.get('filter', 'markers')}. IK fits the {ds.attrs.get('ik_markers', 'virtual')} "
+        "markers (weight 0: measured but not fitted). Marker fit (mm; offsets in the body frame at q = 0, m):",
         "",
     ]
+    w, off = ds.marker_weight.values, ds.marker_offset.values
     lines += _table(
-        [["marker cutoff Hz", *("-" if np.isnan(x) else f"{x:.1f}" for x in ds.cutoff_hz.values)],
-         ["residual mean", *(f"{x:.1f}" for x in r.mean(0))],
-         ["residual max", *(f"{x:.1f}" for x in r.max(0))],
-         ["re-simulation at release", *(f"{x:.2g}" for x in ds.resimulation_error_mm.values)]],
-        ["", *map(str, ds.marker.values)],
+        [[str(m), "-" if np.isnan(ds.cutoff_hz.values[k]) else f"{ds.cutoff_hz.values[k]:.1f}", f"{w[k]:g}",
+          f"{np.sqrt(np.mean(r[:, k] ** 2)):.1f}", f"{r[:, k].max():.1f}",
+          f"{ds.resimulation_error_mm.values[k]:.2g}", " ".join(f"{v:+.3f}" for v in off[k])]
+         for k, m in enumerate(ds.marker.values)],
+        ["marker", "cutoff Hz", "weight", "residual RMS", "residual max", "re-simulation at release", "offset"],
     )  # fmt: skip
+    lines += ["", _subject(ds)]
+    dl = ds.driveline_metrics.values
+    if np.isfinite(dl).all():
+        lines += ["", f"Driveline's conventions from the lab markers (20 Hz, ISB Y-X-Y; `jaxthrow.isb`): shoulder IR "
+                  f"velocity {dl[0]:.0f} deg/s, elbow extension velocity {dl[1]:.0f} deg/s, max ER {dl[2]:.1f} deg."]
     lines += ["", "Integrated contributions (largest three; trunk to its peak speed, others to release):", ""]
     lines += _table([[d, _fmt_sources(ds, d)] for d in KEY_DOFS], ["DOF", "sources"])
     lines += ["", "The paper's findings on this trial:", ""]
@@ -119,6 +126,20 @@ def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str
                     ["finding", "holds", "numbers"])  # fmt: skip
     lines += [""] + [f"![{p.stem}]({p.relative_to(folder).as_posix()})" for p in figures] + [""]
     return lines
+
+
+def _subject(ds: xr.Dataset) -> str:
+    """One line on the subject's model: calibrated (lab markers) or from the virtual markers."""
+    s, fa, pa = ds.shoulder_position.values, ds.flexion_axis.values, ds.pronation_axis.values
+    how = (f"calibrated in {ds.attrs['calibration_iterations']} steps" if ds.attrs.get("ik_markers") == "lab"
+           else "from the virtual markers")  # fmt: skip
+    return (
+        f"Subject model ({how}): shoulder centre ({', '.join(f'{1e3 * v:.0f}' for v in s)}) mm in the trunk frame, "
+        f"upper arm {1e3 * float(ds.upper_arm_length):.0f} mm, forearm {1e3 * float(ds.forearm_length):.0f} mm, "
+        f"carrying angle {np.degrees(float(ds.carrying_angle)):.1f} deg, flexion axis tilted "
+        f"{np.degrees(np.arccos(min(1.0, abs(fa[2])))):.1f} deg and pronation axis "
+        f"{np.degrees(np.arccos(min(1.0, abs(pa[1])))):.1f} deg from the model's."
+    )
 
 
 SUMMARY_SHOWN = {

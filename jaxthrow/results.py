@@ -23,7 +23,7 @@ import xarray as xr
 
 from .config import Config, load_config
 from .iaa import VELOCITY_COMPONENT_NAMES
-from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS
+from .models import HIRASHIMA_DOFS
 
 SUMMARY_COLUMNS = (
     "trial", "source_file", "handedness", "body_mass_kg", "release_time_s", "release_hand_speed_m_s",
@@ -32,6 +32,8 @@ SUMMARY_COLUMNS = (
     "shoulder_er_max_time_ms", "elbow_varus_moment_peak_Nm", "elbow_varus_moment_peak_time_ms",
     "shoulder_ir_moment_peak_Nm", "shoulder_ir_moment_peak_time_ms", "marker_residual_mean_mm",
     "marker_residual_max_mm", "ik_converged_fraction", "resimulation_error_max_mm",
+    "driveline_shoulder_ir_velocity_peak_deg_s", "driveline_elbow_extension_velocity_peak_deg_s",
+    "driveline_shoulder_er_max_deg", "upper_arm_length_m", "forearm_length_m", "carrying_angle_deg",
 )  # fmt: skip
 _PRISMATIC = 3  # the first three DOFs are translations
 
@@ -69,8 +71,21 @@ _VARS = {  # name: (dims, units, long name)
                                "component acceleration integrated as contribution"),
     "resimulation_error_mm": (("marker",), "mm", "marker distance, forward re-simulation vs IK, at release"),
     "cutoff_hz": (("marker",), "Hz", "low-pass cutoff of each marker"),
-    "measured_markers": (("time", "marker", "axis"), "m", "filtered, resampled virtual markers (model frame)"),
+    "measured_markers": (("time", "marker", "axis"), "m", "filtered, resampled markers (model frame)"),
+    "marker_weight": (("marker",), "1", "weight of each marker in the IK fit (0: not fitted)"),
+    "marker_offset": (("marker", "axis"), "m", "each marker's place in its body's frame (calibrated)"),
+    "shoulder_position": (("axis",), "m", "shoulder joint centre in the trunk frame (calibrated)"),
+    "upper_arm_length": ((), "m", "shoulder centre to elbow centre (calibrated)"),
+    "forearm_length": ((), "m", "elbow centre to wrist centre (calibrated)"),
+    "carrying_angle": ((), "rad", "forearm tilt out of the plane normal to the flexion axis (calibrated)"),
+    "flexion_axis": (("axis",), "1", "elbow flexion axis in the upper arm's frame (calibrated)"),
+    "pronation_axis": (("axis",), "1", "pronation axis in the forearm's frame (calibrated)"),
+    "calibration_rms_mm": (("marker",), "mm", "each marker's RMS residual over the calibration frames"),
+    "driveline_metrics": (("driveline_metric",), "deg/s or deg",
+                          "Driveline's (Visual3D) arm metrics from the lab markers (jaxthrow.isb; NaN: no markers)"),
 }  # fmt: skip
+DRIVELINE_METRICS = ("max_shoulder_internal_rotational_velo", "max_elbow_extension_velo",
+                     "max_shoulder_external_rotation")  # fmt: skip
 
 
 def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
@@ -79,13 +94,28 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
     a["ik_converged"] = a.pop("converged")
     a["measured_markers"] = prepared.markers
     a["cutoff_hz"] = prepared.cutoff_hz
+    m = prepared.model
+    a["marker_weight"] = prepared.weights
+    a["marker_offset"] = np.asarray(m.marker_offset)
+    a["shoulder_position"] = np.asarray(m.joint_position[m.dof_index("shoulder_FE")])
+    a["upper_arm_length"] = -float(m.joint_position[m.dof_index("elbow_EF"), 1])
+    a["forearm_length"] = -float(m.joint_position[m.dof_index("wrist_FE"), 1])
+    R = np.asarray(m.joint_rotation[m.dof_index("elbow_PS")])
+    a["carrying_angle"] = float(np.arctan2(R[1, 2], R[1, 1]))
+    a["flexion_axis"] = np.asarray(m.joint_axis[m.dof_index("elbow_EF")])
+    a["pronation_axis"] = np.asarray(m.joint_axis[m.dof_index("elbow_PS")])
+    cal = prepared.calibration
+    a["calibration_rms_mm"] = np.full(len(m.marker_names), np.nan) if cal is None else np.asarray(cal.rms_mm)
+    dl = prepared.driveline
+    a["driveline_metrics"] = np.full(3, np.nan) if dl is None else np.asarray(dl, dtype=float)
     data = {k: (dims, np.asarray(a[k]), {"units": u, "long_name": ln}) for k, (dims, u, ln) in _VARS.items()}
     coords = {
         "time": ("time", np.asarray(a["t"]), {"units": "s", "long_name": "time from ball release"}),
         "dof": list(HIRASHIMA_DOFS),
         "source": list(HIRASHIMA_DOFS) + ["V", "g"],
         "component": list(VELOCITY_COMPONENT_NAMES),
-        "marker": list(HIRASHIMA_MARKERS),
+        "marker": list(prepared.model.marker_names),
+        "driveline_metric": list(DRIVELINE_METRICS),
         "joint": ["shoulder", "elbow", "wrist"],
         "axis": ["x", "y", "z"],
     }
@@ -102,6 +132,8 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
         "resimulation_start_s": config.resimulation_start_s,
         "segment_mass_kg": np.asarray(prepared.model.segment_mass),
         "segment_names": " ".join(prepared.model.segment_names),
+        "ik_markers": "lab" if cal is not None else "virtual",
+        "calibration_iterations": -1 if cal is None else int(cal.iterations),
     }
     return xr.Dataset(data, coords, attrs)
 
@@ -121,6 +153,8 @@ def summary_row(ds: xr.Dataset) -> dict:
     varus, varus_t = _peak(ds, ds.elbow_varus_moment.values)
     irm, irm_t = _peak(ds, ds.shoulder_ir_moment.values)
     zero = int(np.argmin(np.abs(ds.time.values)))
+    fitted = ds.marker_residual_mm.isel(marker=np.flatnonzero(ds.marker_weight.values > 0))
+    dl = ds.driveline_metrics.values
     row = {
         "trial": ds.attrs["trial"],
         "source_file": ds.attrs["source_file"],
@@ -134,10 +168,15 @@ def summary_row(ds: xr.Dataset) -> dict:
         "shoulder_er_max_deg": er, "shoulder_er_max_time_ms": er_t,
         "elbow_varus_moment_peak_Nm": varus, "elbow_varus_moment_peak_time_ms": varus_t,
         "shoulder_ir_moment_peak_Nm": irm, "shoulder_ir_moment_peak_time_ms": irm_t,
-        "marker_residual_mean_mm": float(ds.marker_residual_mm.mean()),
-        "marker_residual_max_mm": float(ds.marker_residual_mm.max()),
+        "marker_residual_mean_mm": float(fitted.mean()),
+        "marker_residual_max_mm": float(fitted.max()),
         "ik_converged_fraction": float(ds.ik_converged.mean()),
         "resimulation_error_max_mm": float(ds.resimulation_error_mm.max()),
+        "driveline_shoulder_ir_velocity_peak_deg_s": float(dl[0]),
+        "driveline_elbow_extension_velocity_peak_deg_s": float(dl[1]),
+        "driveline_shoulder_er_max_deg": float(dl[2]),
+        "upper_arm_length_m": float(ds.upper_arm_length), "forearm_length_m": float(ds.forearm_length),
+        "carrying_angle_deg": float(np.degrees(ds.carrying_angle)),
     }  # fmt: skip
     return row
 
@@ -185,7 +224,8 @@ class Results:
         return paths
 
 
-_TRIAL_ATTRS = ("source_file", "handedness", "body_mass_kg", "release_time_s", "filter")
+_TRIAL_ATTRS = ("source_file", "handedness", "body_mass_kg", "release_time_s", "filter", "ik_markers",
+                "calibration_iterations")
 
 
 def _attrs_as_vars(ds: xr.Dataset) -> xr.Dataset:

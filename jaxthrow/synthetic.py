@@ -32,7 +32,8 @@ from .dynamics import rnea
 from .io.c3d import Gap, Trial
 from .kinematics import marker_positions
 from .model import Model
-from .models import HIRASHIMA_DOFS, hirashima2008, release_ball
+from .model import Point
+from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, hirashima2008, release_ball
 
 _D = np.pi / 180.0
 # Per DOF: the value long before release, and its steps (amplitude, centre s, width s). Angles in deg,
@@ -54,6 +55,56 @@ _STEPS = {
 }
 _PRISMATIC = ("trunk_FB", "trunk_UD", "trunk_RL")
 _JITTER = (0.02, 0.001)  # seeded relative jitter of the amplitudes, absolute jitter of the centres (s)
+
+
+# A right-hander's Driveline-named lab markers (body, offset in that body at q = 0, m) on the default model
+# (trunk: T-LOW at the origin, the shoulder centre at (0, -0.19, 0.441); arm abducted along -Y, palm +X, thumb +Z):
+# thorax and acromions, the upper arm's lateral marker and epicondyles (on the flexion axis), the forearm's dorsal
+# marker and styloids, the hand near the 2nd metacarpal head. Driveline's rules make the virtual markers of them
+# (mid(STRN, T10) is 19 cm above T-LOW, mid(CLAV, C7) 3 cm above the shoulders, the rule's shoulder centre 2.7 cm
+# from the true one), so a pipeline must calibrate to recover the truth.
+LAB_MARKERS = {
+    "C7": ("trunk_LR", (-0.08, 0.0, 0.50)),
+    "CLAV": ("trunk_LR", (0.07, 0.0, 0.44)),
+    "STRN": ("trunk_LR", (0.09, 0.0, 0.20)),
+    "T10": ("trunk_LR", (-0.11, 0.0, 0.18)),
+    "RSHO": ("trunk_LR", (-0.01, -0.19, 0.48)),
+    "LSHO": ("trunk_LR", (-0.01, 0.19, 0.48)),
+    "RUPA": ("shoulder_IE", (0.01, -0.16, 0.05)),
+    "RELB": ("shoulder_IE", (0.0, -0.30, 0.040)),
+    "RMELB": ("shoulder_IE", (0.0, -0.30, -0.042)),
+    "RFRM": ("elbow_PS", (-0.035, -0.13, 0.01)),
+    "RWRA": ("elbow_PS", (0.0, -0.27, 0.032)),
+    "RWRB": ("elbow_PS", (0.0, -0.27, -0.030)),
+    "RFIN": ("wrist_UR", (0.01, -0.085, 0.02)),
+}
+
+
+def lab_model(
+    model: Model | None = None,
+    carrying_angle: float = np.deg2rad(12.0),
+    flexion_tilt: float = np.deg2rad(4.0),
+    pronation_tilt: float = np.deg2rad(3.0),
+) -> Model:
+    """A thrower whose arm differs from the 13-DOF model as real arms do, carrying :data:`LAB_MARKERS`.
+
+    ``model`` (default :func:`jaxthrow.models.hirashima2008` with the ``carrying_angle``) gets its elbow's
+    flexion axis tilted by ``flexion_tilt`` (rad, about the upper arm's X: not normal to the humerus) and the
+    pronation axis by ``pronation_tilt`` (about the forearm's Z), neither of which the model can represent,
+    and the lab markers, the epicondyles on the tilted flexion axis.
+    """
+    model = hirashima2008(carrying_angle=carrying_angle) if model is None else model
+    ef, ps = model.dof_index("elbow_EF"), model.dof_index("elbow_PS")
+    fa = np.array([0.0, -np.sin(flexion_tilt), np.cos(flexion_tilt)])
+    pa = np.array([np.sin(pronation_tilt), np.cos(pronation_tilt), 0.0])
+    model = eqx.tree_at(lambda m: m.joint_axis, model, model.joint_axis.at[ef].set(fa).at[ps].set(pa))
+    points = []
+    for name, (body, offset) in LAB_MARKERS.items():
+        o = np.asarray(offset)
+        if name in ("RELB", "RMELB"):  # on the flexion axis through the elbow centre
+            o = np.array([o[0], -0.30, 0.0]) + o[2] * fa
+        points.append(Point(name, body, o))
+    return model.with_markers(points)
 
 
 class Trajectory(NamedTuple):
@@ -170,11 +221,14 @@ def sample_markers(
     noise_mm: float = 0.0,
     gaps=(),
     seed: int = 0,
+    skin_mm: float = 0.0,
 ) -> Trial:
     """The model's virtual markers (``model.marker_names``, metres) at ``rate`` Hz over the pitch's span,
     as a :class:`jaxthrow.io.Trial`: exact :func:`marker_positions` at ``q(t_k)``, ``t_k = t_0 + k / rate``,
     plus independent Gaussian noise of standard deviation ``noise_mm`` (mm) per coordinate, and NaN in
     ``gaps``: ``(marker, first, last)`` frame ranges, inclusive, 0-based (as :meth:`Trial.gaps` lists them).
+    ``skin_mm``: skin motion of the lab markers (those not among the seven virtual ones), a smooth displacement of
+    RMS ``skin_mm`` per coordinate, each a sum of four sinusoids of 1-6 Hz with random phases, drawn per marker.
     The release time relative to the first frame is in the trial's ``notes`` and ``metadata``."""
     fn = "sample_markers"
     if not rate > 0:
@@ -185,8 +239,17 @@ def sample_markers(
     t = t0 + np.arange(int(np.floor((t1 - t0) * rate + 1e-9)) + 1) / rate
     q = evaluate(pitch.trajectory, t)[0]
     x = np.array(_markers(pitch.model, q))
-    x += np.random.default_rng(seed).normal(0.0, noise_mm * 1e-3, x.shape)
+    rng = np.random.default_rng(seed)
+    x += rng.normal(0.0, noise_mm * 1e-3, x.shape)
     labels = tuple(pitch.model.marker_names)
+    if not skin_mm >= 0:
+        raise ValueError(f"{fn}: skin_mm = {skin_mm}, expected >= 0")
+    lab = [k for k, n in enumerate(labels) if n not in HIRASHIMA_MARKERS]
+    if skin_mm > 0 and lab:
+        f = rng.uniform(1.0, 6.0, (len(lab), 3, 4))
+        phase = rng.uniform(0.0, 2 * np.pi, (len(lab), 3, 4))
+        wave = np.sin(2 * np.pi * f * (t - t0)[:, None, None, None] + phase).sum(-1)  # RMS sqrt(2)
+        x[:, lab] += skin_mm * 1e-3 * wave / np.sqrt(2.0)
     for g in gaps:
         marker, first, last = Gap(*g)
         if marker not in labels:

@@ -112,9 +112,10 @@ def test_release_detection(pitch):
 
 
 @pytest.fixture(scope="module")
-def driveline():
+def real():
+    """The three real pitches, default configuration and Driveline's (``--config driveline``)."""
     trials = [jt.read_c3d(p) for p in bundled_trials()]
-    return [jt.analyze(t, Config(cutoff_hz=20.0))[0] for t in trials]
+    return {name: jt.analyze_many(trials, cfg) for name, cfg in (("default", Config()), ("driveline", load_config("driveline")))}
 
 
 def _reference():
@@ -122,35 +123,83 @@ def _reference():
         return {r["session_pitch"]: r for r in csv.DictReader(f)}
 
 
-def test_driveline_pitches(driveline):
-    """The three real pitches at Driveline's 20 Hz: what holds of the issue's bars (the rest is below)."""
+_METRICS = {  # summary column: Driveline's poi_metrics column
+    "shoulder_ir_velocity_peak_deg_s": "max_shoulder_internal_rotational_velo",
+    "elbow_extension_velocity_peak_deg_s": "max_elbow_extension_velo",
+    "elbow_varus_moment_peak_Nm": "elbow_varus_moment",
+    "shoulder_ir_moment_peak_Nm": "shoulder_internal_rotation_moment",
+    "driveline_shoulder_ir_velocity_peak_deg_s": "max_shoulder_internal_rotational_velo",
+    "driveline_elbow_extension_velocity_peak_deg_s": "max_elbow_extension_velo",
+}
+
+
+def _errors(results):
+    """Relative errors (%) against Driveline's Visual3D values, per summary column, per trial."""
     ref = _reference()
-    for ds in driveline:
-        row = jt.results.summary_row(ds)
-        d = ref[row["trial"]]
-        r = ds.marker_residual_mm.values.mean(0)
-        assert np.all(r[4:] < 8.0), r  # WR-R, WR-U, MP
-        assert np.all(r < 35.0), r
-        assert row["elbow_extension_velocity_peak_deg_s"] == pytest.approx(float(d["max_elbow_extension_velo"]), rel=0.2)
-        assert row["shoulder_er_max_deg"] == pytest.approx(float(d["max_shoulder_external_rotation"]), rel=0.1)
-        assert row["elbow_varus_moment_peak_Nm"] == pytest.approx(float(d["elbow_varus_moment"]), rel=0.25)
-        assert row["shoulder_ir_moment_peak_Nm"] == pytest.approx(float(d["shoulder_internal_rotation_moment"]), rel=0.25)
-        assert 22.0 < row["release_hand_speed_m_s"] < 35.0
+    return {k: np.array([100 * (row[k] / float(ref[row["trial"]][v]) - 1) for row in results.summary])
+            for k, v in _METRICS.items()}  # fmt: skip
+
+
+def test_real_pitches_default_configuration(real):
+    """Issue 14's bars for the default configuration (lab markers, calibration, residual cutoffs): median error
+    against Driveline <= 20 % for IR velocity, <= 10 % for elbow extension, <= 20 % for both moments, the moments
+    ranked alike; every frame converged; the re-simulation closes."""
+    r = real["default"]
+    e = _errors(r)
+    assert abs(np.median(e["shoulder_ir_velocity_peak_deg_s"])) <= 20.0, e
+    assert abs(np.median(e["elbow_extension_velocity_peak_deg_s"])) <= 10.0, e
+    assert abs(np.median(e["elbow_varus_moment_peak_Nm"])) <= 20.0, e
+    assert abs(np.median(e["shoulder_ir_moment_peak_Nm"])) <= 20.0, e
+    assert np.all(np.abs(e["shoulder_ir_velocity_peak_deg_s"]) < 25.0), e  # the virtual markers gave +40..55 %
+    for ds, row in zip(r.datasets, r.summary):
+        assert ds.attrs["ik_markers"] == "lab" and ds.ik_converged.values.all()
         assert ds.resimulation_error_mm.values.max() < 0.5
-        assert ds.ik_converged.values.all()
+        assert 22.0 < row["release_hand_speed_m_s"] < 35.0
+        assert 0.30 < row["upper_arm_length_m"] < 0.38 and 0.24 < row["forearm_length_m"] < 0.31
 
 
-@pytest.mark.xfail(strict=True, reason="not reached: shoulder IR velocity 40-55 % above Driveline's; trunk "
-                   "markers 13-30 mm and ELB 12-14 mm (a rigid trunk cannot follow the scapula)")
-def test_driveline_issue_bars(driveline):
+def _rms(ds):
+    r = ds.marker_residual_mm.values
+    return {str(m): float(np.sqrt(np.mean(r[:, k] ** 2))) for k, m in enumerate(ds.marker.values)
+            if ds.marker_weight.values[k] > 0}  # fmt: skip
+
+
+def test_real_pitches_marker_fit(real):
+    """What holds of the marker-fit bars: the styloids and the hand within 8 mm RMS, the sternal and C7
+    markers within 15 mm (the rest: below)."""
+    for ds in real["default"].datasets:
+        rms = _rms(ds)
+        assert max(rms[m] for m in ("RWRA", "RWRB", "RFIN")) <= 8.0, rms
+        assert max(rms[m] for m in ("C7", "CLAV", "STRN")) <= 15.0, rms
+
+
+@pytest.mark.xfail(strict=True, reason="not reached: the epicondyles 8-13 mm, the forearm marker ~9 mm, the "
+                   "upper-arm marker 27-34 mm, T10 15-17 mm and the acromions 30-48 mm RMS: the model's shoulder "
+                   "centre is fixed in a rigid trunk, while the scapula carries the real one several cm")
+def test_real_pitches_marker_fit_issue_bars(real):
+    for ds in real["default"].datasets:
+        rms = _rms(ds)
+        assert max(rms[m] for m in ("RUPA", "RELB", "RMELB", "RFRM", "RWRA", "RWRB", "RFIN")) <= 8.0, rms
+        assert max(rms[m] for m in ("C7", "CLAV", "STRN", "T10")) <= 15.0, rms
+
+
+def test_real_pitches_driveline_configuration(real):
+    """``--config driveline`` (20 Hz): the model's velocities within 10 % of Driveline's (median) and the moments
+    within 15 %; Driveline's own conventions from the lab markers (jaxthrow.isb) within 10.5 % (IR velocity),
+    5 deg (max ER) and 12 % (elbow extension: 10-11 % high, see jaxthrow.isb)."""
+    r = real["driveline"]
+    e = _errors(r)
+    for k in ("shoulder_ir_velocity_peak_deg_s", "elbow_extension_velocity_peak_deg_s"):
+        assert abs(np.median(e[k])) <= 10.0, (k, e[k])
+    for k in ("elbow_varus_moment_peak_Nm", "shoulder_ir_moment_peak_Nm"):
+        assert abs(np.median(e[k])) <= 15.0, (k, e[k])
+    assert np.all(np.abs(e["driveline_shoulder_ir_velocity_peak_deg_s"]) <= 10.5), e
+    assert np.all(np.abs(e["driveline_elbow_extension_velocity_peak_deg_s"]) <= 12.0), e
     ref = _reference()
-    for ds in driveline:
-        row = jt.results.summary_row(ds)
-        r = ds.marker_residual_mm.values.mean(0)
-        assert np.all(r < 15.0) and np.all(r[3:] < 8.0)
-        assert row["shoulder_ir_velocity_peak_deg_s"] == pytest.approx(
-            float(ref[row["trial"]]["max_shoulder_internal_rotational_velo"]), rel=0.2
-        )
+    for row in r.summary:
+        er = float(ref[row["trial"]]["max_shoulder_external_rotation"])
+        assert abs(row["driveline_shoulder_er_max_deg"] - er) <= 5.0, row
+    assert r.config == load_config("driveline") and r.config.cutoff_hz == 20.0
 
 
 def test_config_file_round_trip_and_errors(tmp_path):

@@ -1,0 +1,70 @@
+"""Throughput of the subject calibration and of IK to lab markers, batched over trials.
+
+Work: ``--trials`` (8) synthetic throwers (:func:`jaxthrow.synthetic.lab_model`: Driveline-named lab markers,
+an elbow unlike the model's), markers with 1 mm noise on the 601-frame analysis grid (-250..+50 ms at
+2000 Hz), the 13 lab markers fitted. Calibration: :func:`jaxthrow.calibration.calibrate` on 60 frames per
+trial, ``jax.vmap``-ed over the trials in one compiled call; IK: :func:`jaxthrow.inverse_kinematics` with
+every frame's own start (``q0 (T, nq)``), vmapped over the trials. Frames/s counts the grid frames (601 per
+trial) over calibration + IK; compile time apart; median of ``--repeats`` runs.
+
+    python benchmarks/calibration.py [--trials 8] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from timing import median_time
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+
+    import jax
+    import jax.numpy as jnp
+
+    import jaxthrow as jt
+    from jaxthrow import calibration, synthetic
+    from jaxthrow.models import HIRASHIMA_MARKERS
+
+    model = synthetic.lab_model()
+    t = np.arange(-500, 101) / 2000.0
+    X, Q = [], []
+    for i in range(args.trials):
+        traj = synthetic.trajectory(seed=i)
+        q = np.asarray(synthetic.evaluate(traj, t)[0])
+        x = np.asarray(synthetic._markers(model, jnp.asarray(q)))
+        X.append(x + np.random.default_rng(100 + i).normal(0.0, 1e-3, x.shape))
+        Q.append(q + np.deg2rad(2.0))
+    X, Q = np.stack(X), np.stack(Q)
+    W = np.array([0.0 if n in HIRASHIMA_MARKERS else 1.0 for n in model.marker_names])
+    idx = np.linspace(0, len(t) - 1, 60).round().astype(int)
+    prior = calibration.Prior(1e-2, 1e-2, np.deg2rad(10.0), np.full((len(W), 3), 1e-2))
+    models = jax.tree.map(lambda *m: jnp.stack(m), *[model] * args.trials)
+
+    cal = jax.jit(jax.vmap(lambda m, x, q: calibration.calibrate(m, x, W, q, prior)))
+    ik = jax.jit(jax.vmap(lambda m, x, q: jt.inverse_kinematics(m, x, weights=W, q0=q)))
+    t0 = time.perf_counter()
+    c = jax.block_until_ready(cal(models, X[:, idx], Q[:, idx]))
+    r = jax.block_until_ready(ik(c.model, X, Q))
+    compile_s = time.perf_counter() - t0
+
+    t_cal = median_time(lambda: jax.block_until_ready(cal(models, X[:, idx], Q[:, idx])), args.repeats)
+    t_ik = median_time(lambda: jax.block_until_ready(ik(c.model, X, Q)), args.repeats)
+    frames = args.trials * len(t)
+    print(f"{args.trials} trials x {len(t)} frames, 13 lab markers; compile + first run {compile_s:.1f} s")
+    print(f"calibration (60 frames each, {float(np.mean(c.iterations)):.0f} steps): {t_cal:.3f} s, "
+          f"{t_cal / args.trials:.3f} s per trial")
+    print(f"IK ({float(np.mean(r.iterations)):.1f} steps per frame, {float(np.mean(r.converged)):.3f} converged): "
+          f"{t_ik:.3f} s, {frames / t_ik:,.0f} frames/s")
+    print(f"calibration + IK: {frames / (t_cal + t_ik):,.0f} frames/s")
+
+
+if __name__ == "__main__":
+    main()
