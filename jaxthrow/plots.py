@@ -405,7 +405,9 @@ def fig_joint_torques(ds: xr.Dataset) -> Figure:
 @_styled
 def fig_residuals(ds: xr.Dataset) -> Figure:
     """Inverse-kinematics fit: the mean residual per marker (mm, bars, with the maximum as a tick) and
-    the residual of every marker over time."""
+    the residual of every marker over time; the fitted markers only, where the dataset has their weights."""
+    if "marker_weight" in ds:
+        ds = ds.isel(marker=np.flatnonzero(ds["marker_weight"].values > 0))
     r = ds["marker_residual_mm"]
     markers = _str(ds["marker"].values)
     values = np.asarray(r.transpose("time", "marker").values, dtype=float)
