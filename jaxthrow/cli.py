@@ -31,7 +31,9 @@ class _Parser(argparse.ArgumentParser):
 def _common(p: argparse.ArgumentParser):
     p.add_argument("--mapping", metavar="M.toml", help="marker mapping: a bundled name or a TOML file "
                    "(default: the config's, driveline)")  # fmt: skip
-    p.add_argument("--config", metavar="C.toml", help="analysis configuration (keys: see jaxthrow.config)")
+    p.add_argument("--config", metavar="C.toml",
+                   help="analysis configuration: a TOML file (keys: see jaxthrow.config) or a bundled one's name "
+                   "(driveline: Driveline's processing)")  # fmt: skip
     p.add_argument("--body-mass", type=float, metavar="KG", help="body mass, for files without metadata")
     p.add_argument("--hand", choices=("right", "left"), help="throwing hand (default: the faster wrist)")
 
