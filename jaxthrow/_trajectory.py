@@ -74,7 +74,7 @@ def banded_cholesky_solve(diag, off, b):
     (``diag (T, n, n)``, ``off (T, d, n, n)``, ``off[k, j] = A[k, k-1-j]``): factor, then forward substitution
     ``L y = b`` and back substitution ``L^T x = y``, each a ``lax.scan`` over block rows."""
     Ld, Lo = banded_cholesky(diag, off)
-    T, d, n = Lo.shape[0], Lo.shape[1], Lo.shape[2]
+    d, n = Lo.shape[1], Lo.shape[2]
 
     def forward(ys, a):  # ys[j] = y[k-1-j]
         Lkk, Lk, bk = a

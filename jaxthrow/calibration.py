@@ -39,6 +39,7 @@ import numpy as np
 
 from .kinematics import marker_positions, world_poses
 from .model import Model
+from .models import rot_x
 
 ITERATIONS = 100  # Levenberg-Marquardt steps at most
 RTOL = 1e-7  # converged when a step lowers the cost by less than this fraction
@@ -93,9 +94,7 @@ def with_parameters(model: Model, theta) -> Model:
     """``model`` with the shoulder centre, arm lengths and marker offsets of ``theta`` (:func:`parameters`)."""
     sh, el, wr, ps = (model.dof_index(n) for n in _JOINTS)
     p = model.joint_position.at[sh].set(theta[:3]).at[el, 1].set(-theta[3]).at[wr, 1].set(-theta[4])
-    c, s = jnp.cos(theta[5]), jnp.sin(theta[5])
-    Rc = jnp.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])  # Rx(-c)
-    R = model.joint_rotation.at[ps].set(Rc)
+    R = model.joint_rotation.at[ps].set(rot_x(-theta[5]))
     af = jnp.stack([0.0, theta[6], 1.0])
     ap = jnp.stack([theta[7], 1.0, theta[8]])
     a = model.joint_axis.at[el].set(af / jnp.linalg.norm(af)).at[ps].set(ap / jnp.linalg.norm(ap))
@@ -121,9 +120,8 @@ def calibrate(model: Model, X, W, q_init, prior: Prior, iterations: int = ITERAT
     ``model.marker_names``), weights ``W (nm,)`` (0: not fitted), from the poses ``q_init (K, nq)`` and the
     guesses in ``model`` (``theta0 = parameters(model)``), under ``prior``."""
     theta0 = parameters(model)
-    sd = jnp.concatenate(
-        [jnp.full(5, prior.length), jnp.full(4, prior.angle), jnp.ravel(prior.offset)]
-    )
+    # theta: 5 lengths (s, l_u, l_f), 4 angles (c, a_f, a_p), then the offsets
+    sd = jnp.concatenate([jnp.full(5, prior.length), jnp.full(4, prior.angle), jnp.ravel(prior.offset)])
     sw = jnp.repeat(jnp.sqrt(jnp.asarray(W)) / prior.marker, 3)
 
     def residual(q, theta, x):

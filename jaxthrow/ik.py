@@ -137,23 +137,17 @@ def _fit(model: Model, X, W, q0, iterations: int, tol: float) -> IKResult:
 
 
 def tait_bryan(R, axes):
-    """Angles ``(a, b, c)``, ``|b| <= pi/2``, with ``R = R_i(a) R_j(b) R_k(c)`` (``i, j, k`` distinct)."""
+    """Angles ``(..., 3)``: ``(a, b, c)``, ``|b| <= pi/2``, with ``R = R_i(a) R_j(b) R_k(c)`` (``i, j, k``
+    distinct), for ``R (..., 3, 3)``."""
     i, j, k = axes
     e = 1.0 if (j - i) % 3 == 1 else -1.0
-    b = jnp.arcsin(jnp.clip(e * R[i, k], -1.0, 1.0))
-    return jnp.stack([jnp.arctan2(-e * R[j, k], R[k, k]), b, jnp.arctan2(-e * R[i, j], R[i, i])])
+    a = jnp.arctan2(-e * R[..., j, k], R[..., k, k])
+    b = jnp.arcsin(jnp.clip(e * R[..., i, k], -1.0, 1.0))
+    return jnp.stack([a, b, jnp.arctan2(-e * R[..., i, j], R[..., i, i])], -1)
 
 
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def _tait_bryan(R, axes):
-    """:func:`tait_bryan` in NumPy over ``R (..., 3, 3)``."""
-    i, j, k = axes
-    e = 1.0 if (j - i) % 3 == 1 else -1.0
-    b = np.arcsin(np.clip(e * R[..., i, k], -1.0, 1.0))
-    return np.arctan2(-e * R[..., j, k], R[..., k, k]), b, np.arctan2(-e * R[..., i, j], R[..., i, i])
 
 
 def _columns(*c):
@@ -175,14 +169,15 @@ def initial_poses(model: Model, x: dict[str, np.ndarray]) -> np.ndarray:
     lat = x["SHO"] - x["T-LOW"]
     yt = -_unit(lat - np.sum(lat * zt, -1, keepdims=True) * zt)
     Rt = _columns(np.cross(yt, zt), yt, zt)
-    q[:, [i("trunk_PA"), i("trunk_LM"), i("trunk_LR")]] = np.stack(_tait_bryan(Rt, (1, 0, 2)), -1)
+    q[:, [i("trunk_PA"), i("trunk_LM"), i("trunk_LR")]] = np.asarray(tait_bryan(Rt, (1, 0, 2)))
 
     wc = 0.5 * (x["WR-R"] + x["WR-U"])
     u, f = _unit(x["ELB"] - x["SHO"]), _unit(wc - x["ELB"])
     zu = _unit(np.cross(u, f))
     Ru = _columns(np.cross(-u, zu), -u, zu)
-    fe, minus_ed, ie = _tait_bryan(np.swapaxes(Rt, -1, -2) @ Ru, (2, 0, 1))
-    q[:, [i("shoulder_FE"), i("shoulder_ED"), i("shoulder_IE")]] = np.stack([fe, -minus_ed, ie], -1)
+    q[:, [i("shoulder_FE"), i("shoulder_ED"), i("shoulder_IE")]] = np.asarray(
+        tait_bryan(np.swapaxes(Rt, -1, -2) @ Ru, (2, 0, 1))
+    ) * np.array([1.0, -1.0, 1.0])  # the second angle is about -X: -shoulder_ED
     RuT = np.swapaxes(Ru, -1, -2)
     fu, ru = (RuT @ f[..., None])[..., 0], (RuT @ (x["WR-R"] - x["WR-U"])[..., None])[..., 0]
     ef = np.arctan2(fu[:, 0], -fu[:, 1])

@@ -51,12 +51,13 @@ _AXES = {f"{s}{a}": (1.0 if s == "+" else -1.0) * np.eye(3)[i] for s in "+-" for
 
 class LabMarker(NamedTuple):
     """A lab marker fitted directly (``[lab]``): ``name`` (with ``{S}``/``{O}``), the ``body`` (joint name) of
-    the segment that carries it, its ``offset`` in that body's frame (m) as given, or ``None`` (estimated from
-    the data), and its IK ``weight``."""
+    the segment that carries it, its ``offset`` in that body's frame (m), per coordinate the value given (held
+    by the calibration: a landmark that defines the segment's frame, such as the epicondyles in the humerus's
+    frontal plane) or ``None`` (estimated from the data, then calibrated), and its IK ``weight``."""
 
     name: str
     body: str
-    offset: tuple[float, float, float] | None
+    offset: tuple[float | None, float | None, float | None]
     weight: float
 
 
@@ -223,11 +224,16 @@ def load_mapping(path_or_name: str | os.PathLike = "driveline") -> MarkerMapping
                 f"{path}: markers.{v}.axis is {list(rule.axis)}, expected [from, to], two virtual markers "
                 "given by 'marker' or 'mid' rules"
             )
-    return MarkerMapping(path, name, lab, units, target, up, frame, wrist, ratio, rules, _lab(path, doc.get("lab", {})))
+    lab_markers = _lab(path, doc.get("lab", {}))
+    return MarkerMapping(path, name, lab, units, target, up, frame, wrist, ratio, rules, lab_markers)
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _lab(path: Path, table) -> tuple[LabMarker, ...]:
-    """The ``[lab]`` section: ``NAME = { segment = "upper_arm", offset = [x, y, z], weight = w }``."""
+    """The ``[lab]`` section: ``NAME = { segment = "upper_arm", offset = [x, "auto", z], weight = w }``."""
     if not isinstance(table, dict):
         raise ValueError(f"{path}: [lab] is {table!r}, expected a table of lab markers")  # noqa: TRY004
     segments = {**SEGMENT_BODIES, **{d: d for d in HIRASHIMA_DOFS}}
@@ -245,11 +251,7 @@ def _lab(path: Path, table) -> tuple[LabMarker, ...]:
                 f"{path}: {sec}.segment is {seg!r}, expected a segment ({', '.join(SEGMENT_BODIES)}) or a joint name"
             )
         offset = spec.get("offset", ["auto"] * 3)
-
-        def number(v):
-            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-        if not (isinstance(offset, list) and len(offset) == 3 and all(number(v) or v == "auto" for v in offset)):
+        if not (isinstance(offset, list) and len(offset) == 3 and all(_number(v) or v == "auto" for v in offset)):
             raise ValueError(
                 f"{path}: {sec}.offset is {offset!r}, expected [x, y, z]: each a number (m) or \"auto\""
             )

@@ -112,7 +112,8 @@ class Model(eqx.Module):
             if p.name in names:
                 raise ValueError(f"point {p.name!r}: duplicate point name")
             if p.body not in self.dof_names:
-                raise ValueError(f"point {p.name!r}: unknown body {p.body!r} (a joint name: {', '.join(self.dof_names)})")
+                known = ", ".join(self.dof_names)
+                raise ValueError(f"point {p.name!r}: unknown body {p.body!r} (a joint name: {known})")
             names.append(p.name)
             bodies.append(self.dof_names.index(p.body))
             offsets.append(jnp.asarray(_vector(p.offset, (3,), f"point {p.name!r} offset"))[None])

@@ -72,10 +72,10 @@ _ENDPOINTS = {
 }
 
 
-def rot_x(a: float) -> np.ndarray:
-    """The rotation ``(3, 3)`` by ``a`` rad about X."""
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+def rot_x(a):
+    """The rotation ``(3, 3)`` by ``a`` rad about X (``a`` may be traced)."""
+    c, s = jnp.cos(a), jnp.sin(a)
+    return jnp.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def _limb(table: Table, name, body, sex, body_mass, length, proximal, direction):
@@ -157,6 +157,8 @@ def hirashima2008(
             )
     down = (0.0, -1.0, 0.0)
     origin = (0.0, 0.0, 0.0)
+    with jax.ensure_compile_time_eval():  # numbers at build time, also when built inside a jit
+        carry = np.asarray(rot_x(-carrying_angle))
     J = Joint
     joints = [
         J("trunk_FB", None, PRISMATIC, (1, 0, 0)),
@@ -169,7 +171,7 @@ def hirashima2008(
         J("shoulder_ED", "shoulder_FE", REVOLUTE, (-1, 0, 0)),
         J("shoulder_IE", "shoulder_ED", REVOLUTE, (0, 1, 0)),
         J("elbow_EF", "shoulder_IE", REVOLUTE, (0, 0, 1), (0, -upper_arm_length, 0)),
-        J("elbow_PS", "elbow_EF", REVOLUTE, (0, 1, 0), rotation=rot_x(-carrying_angle)),
+        J("elbow_PS", "elbow_EF", REVOLUTE, (0, 1, 0), rotation=carry),
         J("wrist_FE", "elbow_PS", REVOLUTE, (0, 0, 1), (0, -forearm_length, 0)),
         J("wrist_UR", "wrist_FE", REVOLUTE, (1, 0, 0)),
     ]

@@ -66,7 +66,7 @@ CLINICAL_DOFS = {
     7: ("shoulder_AA", "elbow_PS", "elbow_FE", "elbow_FE"),
 }
 RESIM_DT = 0.25e-3  # the paper's RK4 step (s)
-GIVEN_OFFSET_SD = 1e-3  # m: how closely the calibration holds a lab marker's offset coordinate that its mapping gives
+GIVEN_OFFSET_SD = 1e-3  # m: how closely the calibration holds an offset coordinate that a mapping gives
 
 
 class Prepared(NamedTuple):
@@ -188,7 +188,9 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     return Prepared(trial, Xw, model, fc, release, vm.handedness, float(mass), q0, weights, cal, driveline)
 
 
-def calibrate_subject(model: Model, X, q_init, lab, t, config: Config, body_mass: float, where: str = "calibration"):
+def calibrate_subject(
+    model: Model, X, q_init, lab, t, config: Config, body_mass: float, where: str = "calibration"
+):
     """Stage 5's subject calibration: ``(model, q0 (T, 13), calibration)``.
 
     ``model``: the subject's 13-DOF model from its virtual markers; ``X (T, 7 + nl, 3)`` the virtual, then the
@@ -228,7 +230,10 @@ def calibrate_subject(model: Model, X, q_init, lab, t, config: Config, body_mass
             f"{names[worst]}: {cal.rms_mm[worst]:.1f} mm RMS); check the mapping's [lab] segments, or raise "
             "calibration.iterations"
         )
+    # The segment parameters scale with the calibrated lengths; with_parameters then sets exactly the
+    # calibration's kinematics (the same lengths, and the elbow's axes, which hirashima2008 does not take).
     i = model.marker_index
+    lab_points = [Point(n, m.body, cal.marker_offset[7 + k]) for k, (n, m) in enumerate(zip(names[7:], lab))]
     fresh = hirashima2008(
         body_mass,
         trunk_length=float(np.linalg.norm(cal.shoulder_position)),
@@ -242,7 +247,7 @@ def calibrate_subject(model: Model, X, q_init, lab, t, config: Config, body_mass
         ball_mass=config.ball_mass_kg,
         bsip=config.bsip,
         sex=config.sex,
-    ).with_markers([Point(n, m.body, cal.marker_offset[7 + k]) for k, (n, m) in enumerate(zip(names[7:], lab))])
+    ).with_markers(lab_points)
     theta = np.array(calibration.parameters(fresh))
     theta[: calibration.N_SUBJECT] = np.asarray(calibration.parameters(cal.model))[: calibration.N_SUBJECT]
     fitted = calibration.with_parameters(fresh, jnp.asarray(theta))

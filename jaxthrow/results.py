@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .calibration import parameters
 from .config import Config, load_config
 from .iaa import VELOCITY_COMPONENT_NAMES
 from .models import HIRASHIMA_DOFS
@@ -97,11 +98,10 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
     m = prepared.model
     a["marker_weight"] = prepared.weights
     a["marker_offset"] = np.asarray(m.marker_offset)
-    a["shoulder_position"] = np.asarray(m.joint_position[m.dof_index("shoulder_FE")])
-    a["upper_arm_length"] = -float(m.joint_position[m.dof_index("elbow_EF"), 1])
-    a["forearm_length"] = -float(m.joint_position[m.dof_index("wrist_FE"), 1])
-    R = np.asarray(m.joint_rotation[m.dof_index("elbow_PS")])
-    a["carrying_angle"] = float(np.arctan2(R[1, 2], R[1, 1]))
+    theta = np.asarray(parameters(m))
+    a["shoulder_position"], a["upper_arm_length"], a["forearm_length"], a["carrying_angle"] = (
+        theta[:3], theta[3], theta[4], theta[5]
+    )
     a["flexion_axis"] = np.asarray(m.joint_axis[m.dof_index("elbow_EF")])
     a["pronation_axis"] = np.asarray(m.joint_axis[m.dof_index("elbow_PS")])
     cal = prepared.calibration

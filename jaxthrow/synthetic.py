@@ -31,8 +31,7 @@ import numpy as np
 from .dynamics import rnea
 from .io.c3d import Gap, Trial
 from .kinematics import marker_positions
-from .model import Model
-from .model import Point
+from .model import Model, Point
 from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, hirashima2008, release_ball
 
 _D = np.pi / 180.0
@@ -57,8 +56,8 @@ _PRISMATIC = ("trunk_FB", "trunk_UD", "trunk_RL")
 _JITTER = (0.02, 0.001)  # seeded relative jitter of the amplitudes, absolute jitter of the centres (s)
 
 
-# A right-hander's Driveline-named lab markers (body, offset in that body at q = 0, m) on the default model
-# (trunk: T-LOW at the origin, the shoulder centre at (0, -0.19, 0.441); arm abducted along -Y, palm +X, thumb +Z):
+# A right-hander's Driveline-named lab markers (body, offset in that body at q = 0, m) on the default model (trunk:
+# T-LOW at the origin, the shoulder centre at (0, -0.19, 0.441); arm abducted along -Y, palm +X, thumb +Z):
 # thorax and acromions, the upper arm's lateral marker and epicondyles (on the flexion axis), the forearm's dorsal
 # marker and styloids, the hand near the 2nd metacarpal head. Driveline's rules make the virtual markers of them
 # (mid(STRN, T10) is 19 cm above T-LOW, mid(CLAV, C7) 3 cm above the shoulders, the rule's shoulder centre 2.7 cm
@@ -102,7 +101,7 @@ def lab_model(
     for name, (body, offset) in LAB_MARKERS.items():
         o = np.asarray(offset)
         if name in ("RELB", "RMELB"):  # on the flexion axis through the elbow centre
-            o = np.array([o[0], -0.30, 0.0]) + o[2] * fa
+            o = np.asarray(model.joint_position[ef]) + o[0] * np.eye(3)[0] + o[2] * fa
         points.append(Point(name, body, o))
     return model.with_markers(points)
 
