@@ -173,8 +173,8 @@ def test_real_pitches_marker_fit(real):
         assert max(rms[m] for m in ("C7", "CLAV", "STRN")) <= 15.0, rms
 
 
-@pytest.mark.xfail(strict=True, reason="not reached: the epicondyles 8-13 mm, the forearm marker ~9 mm, the "
-                   "upper-arm marker 27-34 mm, T10 15-17 mm and the acromions 30-48 mm RMS: the model's shoulder "
+@pytest.mark.xfail(strict=True, reason="not reached: the epicondyles 7-13 mm, the forearm marker 9-11 mm, the "
+                   "upper-arm marker 26-35 mm, T10 15-17 mm and the acromions 29-48 mm RMS: the model's shoulder "
                    "centre is fixed in a rigid trunk, while the scapula carries the real one several cm")
 def test_real_pitches_marker_fit_issue_bars(real):
     for ds in real["default"].datasets:
