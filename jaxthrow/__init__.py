@@ -18,6 +18,11 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+from . import _cache  # noqa: E402
+
+if jax.config.jax_compilation_cache_dir is None:  # a second run does not compile (jaxthrow._cache)
+    _cache.enable()
+
 from .dynamics import (  # noqa: E402
     JointLoads,
     bias_terms,
@@ -49,7 +54,7 @@ from .io import Trial, read_c3d  # noqa: E402
 from .simulate import resimulate  # noqa: E402
 from .config import Config, load_config  # noqa: E402
 from .results import Results, load as load_results  # noqa: E402
-from .pipeline import analyze, analyze_many  # noqa: E402
+from .pipeline import analyze, analyze_many, clinical_moments  # noqa: E402
 from . import sensitivity  # noqa: E402
 
 __all__ = [
@@ -58,6 +63,7 @@ __all__ = [
     "Results",
     "analyze",
     "analyze_many",
+    "clinical_moments",
     "component_accelerations",
     "induced_accelerations",
     "load_config",

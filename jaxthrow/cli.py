@@ -1,11 +1,13 @@
 """The ``jaxthrow`` command. A user's mistake prints one line, ``jaxthrow: error: ...``, and exits 2.
 
 - ``jaxthrow demo [--out DIR]``: the whole pipeline on the embedded synthetic pitch (``out/demo``).
-- ``jaxthrow analyze FILE [--mapping M.toml] [--config C.toml] [--out DIR] [--body-mass KG] [--hand H]``:
-  one C3D / TRC / CSV trial (``out/<file stem>``).
+- ``jaxthrow analyze FILE [--mapping M.toml] [--config C.toml] [--out DIR] [--body-mass KG] [--hand H]
+  [--units U]``: one C3D / TRC / CSV trial (``out/<file stem>``); a trial that fails a plausibility check
+  (:mod:`jaxthrow.checks`) is an error (exit 2).
 - ``jaxthrow batch DIR --out DIR [...]``: every trial file in a folder, with a progress bar; a trial that fails
   is reported in one line and the others go on; exit 1 listing the failures.
-- ``jaxthrow report DIR``: redraw the figures and report of a saved results folder.
+- ``jaxthrow report DIR``: redraw the figures and report of a saved results folder (its title kept).
+- ``jaxthrow --version``; ``jaxthrow`` alone prints the usage.
 - ``jaxthrow preview [FILE.c3d ...]``: a one-frame look at real pitches (13-DOF model and 7-DOF arm).
 """
 
@@ -36,11 +38,28 @@ def _common(p: argparse.ArgumentParser):
                    "(driveline: Driveline's processing)")  # fmt: skip
     p.add_argument("--body-mass", type=float, metavar="KG", help="body mass, for files without metadata")
     p.add_argument("--hand", choices=("right", "left"), help="throwing hand (default: the faster wrist)")
+    p.add_argument("--metadata", metavar="TABLE.csv", help="per-trial metadata, one row per trial file (body "
+                   "mass, height, hand, release time, name; the OpenBiomechanics metadata.csv as it comes; other "
+                   "columns: [metadata] in the config)")
+    p.add_argument("--cache-dir", metavar="DIR", help="JAX's compilation cache (default: $JAXTHROW_CACHE_DIR, "
+                   "else ~/.cache/jaxthrow/jax); off: none")
+    p.add_argument("--units", choices=("m", "cm", "mm"), help="unit of CSV files and of TRC files without "
+                   "one in their header (default: the mapping's meta.units; a C3D's or TRC's own units win)")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("jaxthrow")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="jaxthrow", description="Differentiable biomechanics of overarm throwing.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p.add_argument("--version", action="version", version=f"jaxthrow {_version()}")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
     d = sub.add_parser("demo", help="the whole pipeline on the embedded synthetic pitch",
                        description="Analyse the embedded synthetic fastball; write results, figures and a report.")
     d.add_argument("--out", default="out/demo", metavar="DIR", help="output folder (default: out/demo)")
@@ -55,6 +74,10 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("folder", metavar="DIR", help="folder of trial files")
     b.add_argument("--out", required=True, metavar="DIR", help="output folder")
     b.add_argument("--no-figures", action="store_true", help="skip the per-trial figures")
+    b.add_argument("--chunk", type=int, default=8, metavar="N", help="trials vmapped per compiled call (default "
+                   "8); a step is one chunk per core, written when done")
+    b.add_argument("--force", action="store_true", help="redo the trials already done in --out (default: skip "
+                   "them; a rerun resumes an interrupted batch)")
     _common(b)
     r = sub.add_parser("report", help="redraw the figures and report of a results folder")
     r.add_argument("folder", metavar="DIR", help="a folder written by analyze, batch or demo")
@@ -67,12 +90,16 @@ def _parser() -> argparse.ArgumentParser:
     return p  # fmt: skip
 
 
-def read_trial(path: str | os.PathLike):
-    """A trial file by its suffix: C3D, TRC or CSV."""
+def read_trial(path: str | os.PathLike, units: str | None = None):
+    """A trial file by its suffix: C3D, TRC or CSV; ``units`` (m, cm, mm; default m) those of a CSV file and of
+    a TRC file whose header has none (:func:`trial_units`)."""
     from .io import read_c3d, read_csv_markers, read_trc
 
     path = Path(path)
-    readers = {".c3d": read_c3d, ".trc": read_trc, ".csv": read_csv_markers}
+    readers = {".c3d": read_c3d, ".trc": lambda p: read_trc(p, default_units=units),
+               ".csv": lambda p: read_csv_markers(p, units=units or "m")}  # fmt: skip
+    if path.is_dir():
+        raise UsageError(f"{path}: is a folder: use `jaxthrow batch {path} --out DIR` for a folder of trials")
     if path.suffix.lower() not in readers:
         raise UsageError(f"{path}: unknown file type {path.suffix!r}, expected {', '.join(TRIAL_SUFFIXES)}")
     if not path.is_file():
@@ -91,9 +118,28 @@ def _config(args):
         overrides["body_mass_kg"] = args.body_mass
     if args.hand:
         overrides["handedness"] = args.hand
+    if getattr(args, "units", None):
+        overrides["units"] = args.units
+    if getattr(args, "metadata", None):
+        overrides["metadata"] = str(Path(args.metadata).resolve())
+    if getattr(args, "cache_dir", None) is not None:
+        from . import _cache
+
+        _cache.configure(args.cache_dir)
     config = load_config(args.config, **overrides)
     load_mapping(config.mapping)  # a bad mapping is refused before any work
+    if config.metadata is not None:  # a bad table too
+        from . import metadata
+
+        metadata.read_table(config.metadata, metadata.columns(config))
     return config
+
+
+def trial_units(config) -> str:
+    """The unit of CSV files and header-less TRC files: ``markers.units`` (``--units``), else the mapping's."""
+    from .mapping import load_mapping
+
+    return config.units or load_mapping(config.mapping).units
 
 
 class _Progress:
@@ -108,9 +154,10 @@ class _Progress:
 def _analyze(args) -> int:
     from . import report
     from .pipeline import analyze
+    from .results import read_as
 
     config = _config(args)
-    trial = read_trial(args.file)
+    trial = read_trial(args.file, trial_units(config))
     out = Path(args.out or Path("out") / Path(args.file).stem)
     print(f"analysing {args.file} ...", flush=True)
     results = analyze(trial, config)
@@ -118,14 +165,14 @@ def _analyze(args) -> int:
     s = results.summary[0]
     print(f"{s['trial']}: release hand speed {s['release_hand_speed_m_s']:.1f} m/s, shoulder IR velocity peak "
           f"{s['shoulder_ir_velocity_peak_deg_s']:.0f} deg/s, elbow varus moment peak "
-          f"{s['elbow_varus_moment_peak_Nm']:.0f} N m, marker residual {s['marker_residual_mean_mm']:.1f} mm")  # fmt: skip
+          f"{s['elbow_varus_moment_peak_Nm']:.0f} N m, marker residual {s['marker_residual_mean_mm']:.1f} mm; "
+          f"read as: {'; '.join(read_as(results[0]))}")  # fmt: skip
     print(f"wrote {len(paths)} files to {out}/ ; read {out / 'report.md'}")
     return 0
 
 
 def _batch(args) -> int:
-    from . import report
-    from .pipeline import analyze_many
+    from . import batch, report
 
     config = _config(args)
     folder = Path(args.folder)
@@ -134,19 +181,37 @@ def _batch(args) -> int:
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in TRIAL_SUFFIXES)
     if not files:
         raise UsageError(f"{folder}: no {', '.join(TRIAL_SUFFIXES)} files")
-    trials, failures = [], {}
-    for p in files:
+    units = trial_units(config)
+
+    def read(p):
         try:
-            trials.append(read_trial(p))
-        except (UsageError, ValueError) as e:
-            failures[str(p)] = " ".join(str(e).split())
-            print(f"FAILED {p.name}: {failures[str(p)]}", file=sys.stderr)
-    progress = _Progress()
-    results = analyze_many(trials, config, progress=progress)
-    for f, why in results.failures.items():
-        print(f"FAILED {Path(f).name}: {why}", file=sys.stderr)
-    results.failures = {**failures, **results.failures}
-    paths = report.write(results, args.out, figures=not args.no_figures, title=f"jaxthrow batch of {folder}")
+            return read_trial(p, units)
+        except UsageError as e:
+            raise ValueError(str(e)) from None
+
+    bar, ended = _Progress(), [True]
+
+    def progress(stage, done, total):
+        bar(stage, done, total)
+        ended[0] = done == total
+
+    def log(line):
+        print(("" if ended[0] else "\n") + line, file=sys.stderr)
+        ended[0] = True
+
+    if args.chunk < 1:
+        raise UsageError(f"--chunk {args.chunk}: expected a positive number of trials")
+    results, skipped = batch.run(files, args.out, config, read, force=args.force, chunk=args.chunk,
+                                 progress=progress, log=log)
+    if not ended[0]:
+        print(file=sys.stderr)
+    if skipped:
+        print(f"{skipped} of {len(files)} trials were done before in {args.out}/: skipped (--force redoes them)")
+    title = f"jaxthrow batch of {folder}"
+    if results.datasets:
+        paths = report.write(results, args.out, figures=not args.no_figures, title=title)
+    else:  # nothing to save: the report lists the failures
+        paths = report.write(results, args.out, figures=False, title=title, save=False)
     print(f"{len(results.datasets)} of {len(files)} trials analysed; wrote {len(paths)} files to {args.out}/")
     if results.failures:
         print(f"{len(results.failures)} failed: " + ", ".join(Path(f).name for f in results.failures), file=sys.stderr)
@@ -157,7 +222,11 @@ def _batch(args) -> int:
 def main(argv=None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     try:
-        args = _parser().parse_args(argv)
+        parser = _parser()
+        args = parser.parse_args(argv)
+        if args.command is None:  # bare `jaxthrow`
+            parser.print_help()
+            return 0
         if getattr(args, "body_mass", None) is not None and not args.body_mass > 0:
             raise UsageError(f"--body-mass {args.body_mass}: expected a positive mass in kg")
         if args.command == "demo":

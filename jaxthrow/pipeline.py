@@ -33,6 +33,7 @@ Stages 2-8 are pure JAX; :func:`analyze_many` vmaps 4-8 over trials (the subject
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import os
 from collections.abc import Callable, Sequence
@@ -44,14 +45,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import calibration, isb
+from . import _trajectory, calibration, checks, gaps, isb, metadata
 from .config import Config
 from .dynamics import assume_structure, common_structure, joint_loads, rnea
 from .iaa import induced_and_component_accelerations
 from .ik import initial_poses, inverse_kinematics
 from .io.c3d import Trial
 from .kinematics import BaseMotion, forward_kinematics, marker_positions
-from .mapping import MarkerMapping, lab_name, load_mapping, map_markers
+from .mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
 from .model import Model, Point
 from .models import HIRASHIMA_MARKERS, hirashima2008, hirashima2008_from_markers, release_ball
 from .results import Results, trial_dataset
@@ -67,6 +68,10 @@ CLINICAL_DOFS = {
 }
 RESIM_DT = 0.25e-3  # the paper's RK4 step (s)
 GIVEN_OFFSET_SD = 1e-3  # m: how closely the calibration holds an offset coordinate that a mapping gives
+# s: with ik.method = "trajectory", the fit spans this much more on either side of the window, then is cut to
+# it. A smoothness prior's fit is poorly held at its ends (on a real pitch, the last 10 ms of a 20 Hz fit swung
+# the varus moment to 3x its peak); 40 ms is twice the reach of a 10 Hz prior and fits the synthetic trials.
+TRAJECTORY_MARGIN_S = 0.04
 
 
 class Prepared(NamedTuple):
@@ -76,7 +81,8 @@ class Prepared(NamedTuple):
     ``body_mass_kg``, the IK's start ``q0`` (``(T, 13)`` every frame's, or ``(13,)`` the first frame's), the
     markers' IK ``weights (nm,)``, the subject ``calibration`` (``None`` without lab markers) and ``driveline``,
     Driveline's three arm metrics from the lab markers (:func:`jaxthrow.isb.driveline_metrics`; ``None`` where
-    the mapping lacks their markers)."""
+    the mapping lacks their markers), and the ``filled_gaps`` of the markers the mapping reads
+    (:class:`jaxthrow.io.Gap`, frames of the file; :mod:`jaxthrow.gaps`)."""
 
     trial: Trial
     markers: np.ndarray
@@ -89,6 +95,13 @@ class Prepared(NamedTuple):
     weights: np.ndarray
     calibration: calibration.Calibration | None = None
     driveline: isb.DrivelineMetrics | None = None
+    filled_gaps: tuple = ()
+    margin: int = 0  # grid frames of markers before and after the window (ik.method = "trajectory")
+
+
+def margin_frames(config: Config) -> int:
+    """Grid frames fitted on either side of the window (``ik.method = "trajectory"``: ``TRAJECTORY_MARGIN_S``)."""
+    return round(TRAJECTORY_MARGIN_S * config.rate_hz) if config.ik_method == "trajectory" else 0
 
 
 @eqx.filter_jit
@@ -120,12 +133,18 @@ def _lab_markers(config: Config, mp: MarkerMapping, where: str) -> bool:
 def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     """Stages 1-5 of one trial. Raises ``ValueError`` naming the file for every user-facing problem."""
     where = str(trial.path)
+    trial = metadata.for_trial(trial, config)
     mass = config.body_mass_kg if config.body_mass_kg is not None else trial.body_mass
     if mass is None:
-        raise ValueError(f"{where}: body mass unknown (no metadata); set subject.body_mass_kg or --body-mass")
+        raise ValueError(
+            f"{where}: body mass unknown (no metadata); give a metadata table (subject.metadata or --metadata), "
+            "or set subject.body_mass_kg or --body-mass"
+        )
     hand = None if config.handedness == "auto" else config.handedness
+    hand = hand or trial.metadata.get("handedness")
     mp = load_mapping(config.mapping)
     lab = _lab_markers(config, mp, where)
+    trial, hand, filled, first = fill_and_place_gaps(trial, mp, hand, config)
     vm = map_markers(trial, hand, mapping=mp)
     names = HIRASHIMA_MARKERS + (tuple(vm.lab) if lab else ())
     X = np.stack([vm.markers[n] for n in HIRASHIMA_MARKERS] + [vm.lab[n] for n in names[7:]], axis=1)
@@ -158,10 +177,13 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
         k = int(np.argmax(np.linalg.norm(np.asarray(v), axis=1)))
         release = float(fine[k] + config.offset_s)
     grid = release + grid_times(config)
-    if grid[0] < t[0] or grid[-1] > t[-1]:
+    pad = margin_frames(config)
+    padded = release + grid_times(config, pad)
+    if padded[0] < t[0] or padded[-1] > t[-1]:
+        extra = f" and {1e3 * TRAJECTORY_MARGIN_S:.0f} ms either side for ik.method = 'trajectory'" if pad else ""
         raise ValueError(
             f"{where}: the analysis window {1e3 * config.start_s:+.0f} .. {1e3 * config.end_s:+.0f} ms around "
-            f"release at {release:.3f} s needs {grid[0]:.3f} .. {grid[-1]:.3f} s; the trial spans "
+            f"release at {release:.3f} s{extra} needs {padded[0]:.3f} .. {padded[-1]:.3f} s; the trial spans "
             f"{t[0]:.3f} .. {t[-1]:.3f} s"
         )
     Xw = np.asarray(_resample(t, Xf, grid)[0])
@@ -181,11 +203,53 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
         q0, weights = q0[0], np.ones(7)
     if config.domain == "angles":  # the IK fits the unfiltered markers; _core filters q
         Xw, fc = np.asarray(_resample(t, X, grid)[0]), np.full(len(names), np.nan)
+    elif pad:  # the IK fits the unfiltered markers, smoothed at the cutoffs fc, and the margins beyond the window
+        Xw = np.asarray(_resample(t, X, padded)[0])
+        q0 = np.pad(q0, ((pad, pad), (0, 0)) if q0.ndim == 2 else ((0, 0),), mode="edge")
     driveline = None
     if set(isb.MARKERS) <= set(vm.lab):
         angles = isb.driveline_angles({n: vm.lab[n] for n in isb.MARKERS}, fs)
         driveline = isb.DrivelineMetrics(*(float(x) for x in isb.driveline_metrics(angles, fs, release)))
-    return Prepared(trial, Xw, model, fc, release, vm.handedness, float(mass), q0, weights, cal, driveline)
+    return Prepared(trial, Xw, model, fc, release + first / fs, vm.handedness, float(mass), q0, weights, cal,
+                    driveline, filled, pad)  # fmt: skip
+
+
+def fill_and_place_gaps(trial: Trial, mp: MarkerMapping, hand: str | None, config: Config):
+    """Stage 1's gaps (:mod:`jaxthrow.gaps`): ``(trial, hand, filled, first)``, the trial with the gaps of the
+    markers ``mp`` reads filled up to ``gaps.max_fill_s`` and cut around the longer ones, the throwing hand
+    (``hand``, or detected), the filled gaps and the first frame kept. The window of a trial with long gaps
+    comes from its metadata's release time, or from the raw peak speed of ``release.marker`` with the long
+    gaps bridged linearly (to place them; the release itself is found later). ``ValueError`` naming the
+    marker and frames of a long gap inside the window."""
+    max_frames = int(np.floor(config.max_fill_s * trial.rate + 1e-6))
+    trial, filled, left = gaps.fill_gaps(trial, gaps.source_markers(mp, hand), max_frames)
+    bridged = trial
+    if left:
+        X = np.array(trial.markers)
+        k = np.arange(trial.n_frames)
+        for m in {trial.labels.index(g.marker) for g in left}:
+            ok = ~np.isnan(X[:, m]).any(axis=1)
+            if ok.sum() >= 2:
+                X[:, m] = np.stack([np.interp(k, k[ok], X[ok, m, i]) for i in range(3)], axis=1)
+        bridged = dataclasses.replace(trial, markers=X)
+    if hand is None:
+        hand = throwing_side(bridged, mp)
+    used = set(gaps.source_markers(mp, hand))
+    filled = tuple(g for g in filled if g.marker in used)
+    left = tuple(g for g in left if g.marker in used)
+    if filled:
+        note = f"gaps filled by a cubic spline (gaps.max_fill_s = {config.max_fill_s:g} s, {max_frames} frames): "
+        trial = dataclasses.replace(trial, notes=trial.notes + (note + gaps.describe(filled, trial.rate),))
+    if not left:
+        return trial, hand, filled, 0
+    if config.method == "metadata" and "release_time_s" in trial.metadata:
+        release = float(trial.metadata["release_time_s"])
+    else:
+        x = map_markers(bridged, hand, mapping=mp).markers.get(config.marker, bridged.markers[:, 0])
+        release = float(np.argmax(np.linalg.norm(np.gradient(x, axis=0), axis=1))) / trial.rate + config.offset_s
+    m = margin_frames(config) / config.rate_hz
+    trial, first = gaps.place_gaps(trial, left, (release + config.start_s - m, release + config.end_s + m), max_frames)
+    return trial, hand, filled, first
 
 
 def calibrate_subject(
@@ -286,7 +350,10 @@ def clinical_moments(model: Model, q, qd, qdd, base: BaseMotion | None = None, d
     ``dofs``: the first shoulder DOF, the first elbow DOF, the elbow flexion DOF and the forearm's body.
     Varus: the moment of the upper arm on the forearm about ``unit(flexion axis x forearm long axis)`` (the
     floating axis of the joint coordinate system; positive resists valgus). Internal rotation: the moment of
-    the trunk on the arm about the upper arm's long axis ``+Y`` (positive internal).
+    the trunk on the arm about the upper arm's long axis ``+Y`` (positive internal). Both are scalars, the same in
+    any frame: the axes are taken in world axes at the pose ``q`` (the flexion axis as the model's, the forearm's
+    long axis its ``-Y``), so varus is about the humerus's long axis at 90 deg of flexion and its anterior axis in
+    extension; no single component of ``joint_loads(...).moment`` is. Public as ``jaxthrow.clinical_moments``.
     """
     m = joint_loads(model, q, qd, qdd, base=base, frame="proximal").moment
     return _clinical(model, q, m, base, dofs)
@@ -325,24 +392,46 @@ def _integral(t, y, stop):
     return jnp.sum(both.reshape(dt.shape) * 0.5 * dt * (y[1:] + y[:-1]), axis=0)
 
 
-def grid_times(config: Config) -> np.ndarray:
-    """The analysis grid ``(T,)``, s from release: ``start_s .. end_s`` at ``rate_hz``, through 0."""
+def grid_times(config: Config, margin: int = 0) -> np.ndarray:
+    """The analysis grid ``(T,)``, s from release: ``start_s .. end_s`` at ``rate_hz``, through 0, and ``margin``
+    more frames either side."""
     r = config.rate_hz
-    return np.arange(round(config.start_s * r), round(config.end_s * r) + 1) / r
+    return np.arange(round(config.start_s * r) - margin, round(config.end_s * r) + 1 + margin) / r
 
 
 def _index(t0: float, rate: float, x: float) -> int:
     return int(round((x - t0) * rate))
 
 
-def _core(model: Model, X, q0, W, t0: float, rate: float, integral_start: float, resim_start: float,
-          iterations: int, q_cutoff: float, order: int) -> Analysis:  # fmt: skip
-    """Stages 6-8 on the grid ``t0 + k / rate`` (s from release) of the markers ``X (T, nm, 3)`` weighted
-    ``W (nm,)`` from ``q0`` (:class:`Prepared`); ``q_cutoff`` (Hz): the low-pass of the joint coordinates after
-    IK (0: none, the markers were filtered)."""
-    t = (round(t0 * rate) + np.arange(X.shape[0])) / rate
+def _trajectory_ik(model: Model, X, W, q, fc, rate: float, order: int):
+    """``ik.method = "trajectory"``: one fit of all frames of the unfiltered markers ``X`` from the per-frame
+    fits ``q``, the prior's weight from the markers' noise (:func:`jaxthrow._trajectory.marker_noise` of ``q``)
+    and the median cutoff of the fitted markers ``fc (nm,)``. Returns the fit and each frame's residual (mm)."""
+    fitted = W > 0
+    fc = jnp.nanmedian(jnp.where(fitted, fc, jnp.nan))
+    sigma = _trajectory.marker_noise(model, X, q, W)
+    lam = _trajectory.smoothness_weight(model, q, sigma, fc, rate, order, W)
+    fit = _trajectory.fit_trajectory(model, X, W / sigma**2, q, 1.0 / rate, lam, order)
+    residual = 1e3 * jnp.linalg.norm(jax.vmap(lambda q: marker_positions(model, q))(fit.q) - X, axis=-1)
+    return fit, residual
+
+
+def _core(model: Model, X, q0, W, fc, t0: float, rate: float, integral_start: float, resim_start: float,
+          iterations: int, q_cutoff: float, order: int, method: str, smoothing: int,
+          margin: int) -> Analysis:  # fmt: skip
+    """Stages 6-8 on the grid ``t0 + k / rate`` (s from release) of the markers ``X (T + 2 margin, nm, 3)``
+    weighted ``W (nm,)`` from ``q0`` (:class:`Prepared`); ``q_cutoff`` (Hz): the low-pass of the joint
+    coordinates after IK (0: none, the markers were filtered); ``method``: ``ik.method``, with ``"trajectory"``
+    the markers are unfiltered and span ``margin`` more frames either side, ``fc (nm,)`` their cutoffs set the
+    prior and ``smoothing`` is the difference it penalises."""
     ik = inverse_kinematics(model, X, weights=W, q0=q0, iterations=iterations)
-    q, residual = ik.q, ik.residual_mm
+    q, residual, converged, iters = ik.q, ik.residual_mm, ik.converged, ik.iterations
+    if method == "trajectory":
+        fit, residual = _trajectory_ik(model, X, W, q, fc, rate, smoothing)
+        q, converged = fit.q, converged & fit.converged
+    if margin:
+        X, q, residual, converged, iters = (a[margin:-margin] for a in (X, q, residual, converged, iters))
+    t = (round(t0 * rate) + np.arange(X.shape[0])) / rate
     if q_cutoff > 0:
         q = filtfilt(q, q_cutoff, rate, order)
         residual = 1e3 * jnp.linalg.norm(jax.vmap(lambda q: marker_positions(model, q))(q) - X, axis=-1)
@@ -369,48 +458,55 @@ def _core(model: Model, X, q0, W, t0: float, rate: float, integral_start: float,
     sim = resimulate(model, ts, tau_s, qs[0], qds[0], t_start=resim_start, t_end=0.0, dt=RESIM_DT)
     error = marker_errors_mm(model, sim.q[-1], q[zero])
     return Analysis(
-        t, q, qd, qdd, residual, ik.converged, ik.iterations, tau, ia, vc, ca, *out[4:],
+        t, q, qd, qdd, residual, converged, iters, tau, ia, vc, ca, *out[4:],
         contribution, stop, component_contribution, error,
     )  # fmt: skip
 
 
-def _assuming(model: Model, X, q0, W, *args):
+def _assuming(model: Model, X, q0, W, fc, *args):
     """:func:`_core`, its dynamics folded by the subjects' common structure (the last of ``args``,
     :func:`jaxthrow.dynamics.common_structure`): the models are traced (vmapped), their numbers not known."""
     with assume_structure(args[-1]):
-        return _core(model, X, q0, W, *args[:-1])
+        return _core(model, X, q0, W, fc, *args[:-1])
 
 
 _A = eqx.if_array(0)
-_batch = eqx.filter_jit(eqx.filter_vmap(_assuming, in_axes=(_A, _A, _A, _A) + (None,) * 8))
+_batch = eqx.filter_jit(eqx.filter_vmap(_assuming, in_axes=(_A,) * 5 + (None,) * 11))
 
 
 def _stack(items):
     return jax.tree.map(lambda *x: jnp.stack(x), *items)
 
 
+def _statics(config: Config) -> tuple:
+    """:func:`_core`'s arguments after ``fc`` for ``config`` (static: they change the compiled program)."""
+    q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
+    return (float(grid_times(config)[0]), config.rate_hz, config.integral_start_s, config.resimulation_start_s,
+            config.iterations, q_cutoff, config.order, config.ik_method, config.ik_smoothing, margin_frames(config))  # fmt: skip
+
+
 def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk: int = 8,
                  progress: Callable[[int], None] | None = None,
-                 threads: int | None = None) -> list[Analysis]:  # fmt: skip
+                 threads: int | None = None, *, pad: bool = False, first_alone: bool = True) -> list[Analysis]:  # fmt: skip
     """Stages 6-8 of prepared trials, ``chunk`` at a time (vmapped; the last chunk is padded by repeating
     its first trial, so every call has the same shape and compiles once). ``progress(n)`` after each chunk.
 
-    The first chunk runs alone (it compiles); the others run ``threads`` at a time (default: one per CPU
-    core), each chunk's compiled call on its own thread: XLA runs most of a call's kernels on one core.
+    The first chunk runs alone (it compiles; ``first_alone=False``: it was compiled before); the others run
+    ``threads`` at a time (default: one per CPU core), each chunk's compiled call on its own thread: XLA runs
+    most of a call's kernels on one core. ``pad``: keep ``chunk`` even for fewer trials (a caller that comes
+    back with more, :mod:`jaxthrow.batch`, then compiles once).
     """
-    q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
-    static = (float(grid_times(config)[0]), config.rate_hz, config.integral_start_s, config.resimulation_start_s,
-              config.iterations, q_cutoff, config.order)  # fmt: skip
+    static = _statics(config)
     # One structure for all chunks (one compilation): each model's, with the ball in the hand and released.
     known = common_structure([m for p in prepared for m in (p.model, release_ball(p.model))])
-    chunk = max(1, min(chunk, len(prepared)))
+    chunk = max(1, chunk if pad else min(chunk, len(prepared)))
 
     def run(part: list[Prepared]) -> list[Analysis]:
         n = len(part)
         part = part + [part[0]] * (chunk - n)
         a = _batch(_stack([p.model for p in part]), jnp.asarray(np.stack([p.markers for p in part])),
                    jnp.asarray(np.stack([p.q0 for p in part])), jnp.asarray(np.stack([p.weights for p in part])),
-                   *static, known)  # fmt: skip
+                   jnp.asarray(np.stack([p.cutoff_hz for p in part])), *static, known)  # fmt: skip
         a = jax.tree.map(np.asarray, a)
         return [Analysis(*(x[k] for x in a)) for k in range(n)]
 
@@ -420,8 +516,9 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
     if threads is None:
         threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     out: list[Analysis] = []
-    with ThreadPoolExecutor(max(1, min(threads, len(parts) - 1))) as pool:
-        for analyses in itertools.chain([run(parts[0])], pool.map(run, parts[1:])):
+    first = [run(parts[0])] if first_alone else []
+    with ThreadPoolExecutor(max(1, min(threads, len(parts) - len(first)))) as pool:
+        for analyses in itertools.chain(first, pool.map(run, parts[len(first) :])):
             out += analyses
             if progress is not None:
                 progress(len(analyses))
@@ -429,21 +526,22 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
 
 
 def _name(trial: Trial) -> str:
-    return trial.metadata.get("session_pitch") or trial.path.stem
+    return trial.metadata.get("trial") or trial.metadata.get("session_pitch") or trial.path.stem
 
 
 def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int = 8,
-                 progress: Callable[[str, int, int], None] | None = None) -> Results:  # fmt: skip
+                 progress: Callable[[str, int, int], None] | None = None, **run) -> Results:  # fmt: skip
     """Analyse many trials (see :func:`analyze`): stages 1-5 per trial, 6-8 vmapped ``chunk`` trials at a time.
 
     A trial that fails stages 1-5 (``ValueError``: a missing marker, a trial too short, ...) goes into
     ``Results.failures`` and the others go on. ``progress(stage, done, total)`` is called as work completes.
+    ``run``: :func:`run_prepared`'s keywords (``pad``, ``first_alone``, ``threads``).
     """
     prepared, failures, names = [], {}, []
     for i, trial in enumerate(trials):
         try:
-            prepared.append(prepare(trial, config))
-            names.append(_name(trial))
+            prepared.append(checks.check_prepared(prepare(trial, config), config))
+            names.append(_name(prepared[-1].trial))
         except ValueError as e:
             failures[str(trial.path)] = " ".join(str(e).split())
         if progress is not None:
@@ -455,7 +553,7 @@ def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int 
         if progress is not None:
             progress("analyze", done[0], len(prepared))
 
-    analyses = run_prepared(prepared, config, chunk, step) if prepared else []
+    analyses = run_prepared(prepared, config, chunk, step, **run) if prepared else []
     seen: dict[str, int] = {}
     datasets = []
     for p, a, n in zip(prepared, analyses, names):

@@ -47,6 +47,38 @@ DOF_TITLES = {
     "wrist_FE": "wrist flexion/extension",
     "wrist_UR": "wrist ulnar/radial deviation",
 }
+# Which way each DOF is positive, and negative (jaxthrow.models).
+SIGNS = {
+    "trunk_FB": ("forward", "backward"),
+    "trunk_UD": ("up", "down"),
+    "trunk_RL": ("leftward", "rightward"),
+    "trunk_PA": ("anterior tilt", "posterior tilt"),
+    "trunk_LM": ("tilt to the throwing side", "tilt to the glove side"),
+    "trunk_LR": ("leftward rotation", "rightward rotation"),
+    "shoulder_FE": ("horizontal flexion", "horizontal extension"),
+    "shoulder_ED": ("elevation", "depression"),
+    "shoulder_IE": ("internal rotation", "external rotation"),
+    "elbow_EF": ("flexion", "extension"),
+    "elbow_PS": ("pronation", "supination"),
+    "wrist_FE": ("flexion", "extension"),
+    "wrist_UR": ("ulnar deviation", "radial deviation"),
+}
+# Each joint moment's components (the proximal segment's axes) named by the anatomical motion that each resists
+# or drives, positive way first: exact at the model's zero pose (jaxthrow.models: every body frame the world's,
+# the arm abducted 90 deg in the frontal plane, long axes along -Y), and for the elbow at 90 deg of flexion.
+MOMENT_AXES = {
+    "shoulder": {"x": "adduction +", "y": "internal rotation +", "z": "horizontal flexion +"},
+    "elbow": {"x": "supination + (at 90° flexion)", "y": "varus + (at 90° flexion)", "z": "flexion +"},
+    "wrist": {"x": "ulnar deviation +", "y": "pronation +", "z": "flexion +"},
+}  # fmt: skip
+
+
+def sign_label(dof: str) -> str:
+    """Which way ``dof`` is positive: ``"+ flexion, − extension"``."""
+    pos, neg = SIGNS.get(dof, ("positive", "negative"))
+    return f"+ {pos}, − {neg}"
+
+
 # The line colours and styles of Hirashima et al. (2008), Fig. 4's caption.
 SOURCE_STYLES = {
     "trunk_FB": ("#00b4d8", "-"),
@@ -103,11 +135,9 @@ def is_translation(dof: str) -> bool:
 
 def source_label(source: str) -> str:
     """Legend name of an induced-acceleration source: ``"τ shoulder IE"``, ``"F trunk FB"``, ``"V"``,
-    ``"G"``."""
-    if source == "V":
-        return "V"
-    if source == "g":
-        return "G"
+    ``"g"`` (gravity, as ``g`` everywhere)."""
+    if source in ("V", "g"):
+        return source
     segment, name = source.split("_", 1)
     return f"{'F' if is_translation(source) else 'τ'} {segment} {name}"
 
@@ -253,7 +283,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
     fv, prefix_v = _power(velocity)
     ax_v.plot(t, fv * velocity, **_MEASURED)
     ax_v.set_title(f"(a) {kind}velocity", loc="left")
-    ax_v.set_ylabel(f"velocity ({prefix_v}{u_v})")
+    ax_v.set_ylabel(f"velocity ({prefix_v}{u_v})\n{sign_label(dof)}")
     _decorate_time(ax_v, ds)
     _mark_release(ax_v)
 
@@ -266,7 +296,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
         color, ls = SOURCE_STYLES.get(s, ("0.4", "-"))
         ax_a.plot(t, f * y, color=color, ls=ls, lw=1.4, label=source_label(s))
     ax_a.set_title(f"(b) {kind}acceleration and its major contributors", loc="left")
-    ax_a.set_ylabel(f"acceleration ({prefix}{u_a})")
+    ax_a.set_ylabel(f"acceleration ({prefix}{u_a})\n{sign_label(dof)}")
     _decorate_time(ax_a, ds, window)
     ax_a.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), **_LEGEND)
 
@@ -274,7 +304,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
     ff, prefix_f = _power(force)
     ax_f.plot(t, ff * force, **_MEASURED)
     ax_f.set_title(f"(c) {'force' if is_translation(dof) else 'torque'}", loc="left")
-    ax_f.set_ylabel(f"{'force' if is_translation(dof) else 'torque'} ({prefix_f}{u_f})")
+    ax_f.set_ylabel(f"{'force' if is_translation(dof) else 'torque'} ({prefix_f}{u_f})\n{sign_label(dof)}")
     ax_f.set_xlabel("time from ball release (ms)")
     _decorate_time(ax_f, ds)
     for ax in (ax_v, ax_a):
@@ -287,7 +317,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
         contribution,
         [source_label(s) for s in sources],
         colors,
-        f"integrated acceleration ({u_v})",
+        f"integrated acceleration ({u_v})\n{sign_label(dof)}\nnet {np.nansum(contribution):+.4g} = change in velocity",
         highlight=dof,
     )
     ax_d.set_title(f"(d) contributions, {1e3 * window[0]:.0f} to {1e3 * window[1]:.0f} ms", loc="left")
@@ -331,7 +361,7 @@ def fig_decomposition(
             color, ls = _component_style(c)
             ax.plot(t, f * y, color=color, ls=ls, lw=1.4, label=component_label(c))
         _decorate_time(ax, ds, window)
-        ax.set_ylabel(f"acceleration ({prefix}{u_a})")
+        ax.set_ylabel(f"acceleration ({prefix}{u_a})\n{sign_label(dof)}")
         time_axes.append(ax)
         ax.set_title(f"({letters[2 * i]}) {DOF_TITLES.get(dof, dof)}: acceleration induced by V", loc="left")
         ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), **_LEGEND)
@@ -363,17 +393,18 @@ def fig_decomposition(
 
 @_styled
 def fig_joint_torques(ds: xr.Dataset) -> Figure:
-    """Liu & Gao Figs. 3-5: per joint (one column), the generalized torques ``tau`` of the joint's DOFs
-    (top) and the joint moment at the joint centre in the proximal segment's frame (bottom; with the
-    elbow varus and shoulder internal-rotation moments)."""
+    """Liu & Gao Figs. 3-5: per joint (one column), the generalized torques ``tau`` of the joint's DOFs, each
+    the joint moment about that DOF's anatomical axis, named with its positive direction (top), and the joint
+    moment at the joint centre in the proximal segment's frame, its components named by the anatomical axis
+    each is about (:data:`MOMENT_AXES`; bottom; with the elbow varus and shoulder internal-rotation moments)."""
     t = _ms(ds)
     joints = _str(ds["joint"].values)
     axes_names = _str(ds["axis"].values)
-    fig = Figure(figsize=(11, 5.8), layout="constrained")
+    fig = Figure(figsize=(11, 6.6), layout="constrained")
     axes = fig.subplots(2, len(joints), sharex=True, squeeze=False)
     extra = {
-        "shoulder": ("shoulder_ir_moment", "internal rotation"),
-        "elbow": ("elbow_varus_moment", "varus"),
+        "shoulder": ("shoulder_ir_moment", "internal rotation + (clinical)"),
+        "elbow": ("elbow_varus_moment", "varus +, valgus − (clinical)"),
     }
     axis_styles = {"x": ("#e0301e", "-"), "y": ("#2ca02c", "-"), "z": ("#1f4fd8", "-")}
     for j, joint in enumerate(joints):
@@ -381,19 +412,22 @@ def fig_joint_torques(ds: xr.Dataset) -> Figure:
         for d in JOINT_DOFS.get(joint, ()):
             if d in ds["dof"].values:
                 color, ls = SOURCE_STYLES[d]
-                top.plot(t, ds["tau"].sel(dof=d).values, color=color, ls=ls, lw=1.5, label=source_label(d))
-        top.set_title(f"({'abc'[j]}) {joint}: generalized torques", loc="left")
+                pos = SIGNS[d][0]
+                top.plot(t, ds["tau"].sel(dof=d).values, color=color, ls=ls, lw=1.5, label=f"{pos} +")
+        top.set_title(f"({'abc'[j]}) {joint}: torque per DOF", loc="left")
         moment = ds["joint_moment"].sel(joint=joint)
         for a in axes_names:
             color, ls = axis_styles.get(a, ("0.4", "-"))
-            bottom.plot(t, moment.sel(axis=a).values, color=color, ls=ls, lw=1.3, label=f"$M_{a}$")
+            name = MOMENT_AXES.get(joint, {}).get(a, f"about {a}")
+            bottom.plot(t, moment.sel(axis=a).values, color=color, ls=ls, lw=1.3, label=f"{name} ({a})")
         if joint in extra and extra[joint][0] in ds:
             bottom.plot(t, ds[extra[joint][0]].values, color="black", ls="--", lw=1.3, label=extra[joint][1])
-        bottom.set_title(f"({'def'[j]}) {joint}: joint moment, proximal frame", loc="left")
+        frame = {"shoulder": "trunk", "elbow": "upper-arm", "wrist": "forearm"}.get(joint, "proximal")
+        bottom.set_title(f"({'def'[j]}) {joint}: joint moment, {frame} axes", loc="left")
         bottom.set_xlabel("time from ball release (ms)")
         for ax in (top, bottom):
             _decorate_time(ax, ds)
-            ax.legend(loc="best", **_LEGEND)
+            ax.legend(loc="best", **{**_LEGEND, "fontsize": 7})
         if j == 0:
             top.set_ylabel("torque (N m)")
             bottom.set_ylabel("moment (N m)")

@@ -17,7 +17,7 @@ import numpy as np
 import xarray as xr
 
 from . import plots
-from .results import Results, load
+from .results import Results, load, read_as
 
 DEG = 180.0 / np.pi
 KEY_DOFS = ("trunk_FB", "trunk_LR", "shoulder_IE", "elbow_EF", "wrist_FE")
@@ -87,6 +87,33 @@ def findings(ds: xr.Dataset) -> list[Finding]:
     return out
 
 
+def contributions(ds: xr.Dataset, dof: str, n: int = 4) -> tuple[list[tuple[str, float]], float, float]:
+    """The integrated contributions to ``dof``'s velocity (deg/s; m/s for a translation), ranked by magnitude:
+    the ``n`` largest ``(source, value)``, the net total over all 15 sources and the change in the DOF's
+    velocity over the same window (``contribution`` sums the induced accelerations, which sum to ``qdd``: the net
+    equals the change, to the integration's round-off)."""
+    scale = 1.0 if plots.is_translation(dof) else DEG
+    c = scale * ds.contribution.sel(dof=dof).values
+    order = np.argsort(-np.abs(c), kind="stable")[:n]
+    t0, t1 = plots.analysis_window(ds, dof)
+    qd = scale * ds.qd.sel(dof=dof).values
+    t = ds.time.values
+    change = float(np.interp(t1, t, qd) - np.interp(t0, t, qd))
+    return [(str(ds.source.values[i]), float(c[i])) for i in order], float(np.sum(c)), change
+
+
+def _contribution_rows(ds: xr.Dataset) -> list[list[str]]:
+    rows = []
+    for d in KEY_DOFS:
+        top, net, change = contributions(ds, d)
+        linear = plots.is_translation(d)
+        unit, fmt = ("m/s", "+.3g") if linear else ("deg/s", "+.0f")
+        pos, neg = plots.SIGNS[d]
+        rows.append([d, f"+ {pos}, − {neg}", ", ".join(f"{plots.source_label(k)} {v:{fmt}}" for k, v in top),
+                     f"{net:{fmt}} {unit}", f"{change:{fmt}} {unit}"])  # fmt: skip
+    return rows
+
+
 def _table(rows: list[list[str]], header: list[str]) -> list[str]:
     return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
 
@@ -95,9 +122,11 @@ def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str
     """The report's section on one trial."""
     name = ds.attrs["trial"]
     r = ds.marker_residual_mm.values
-    lines = [
-        f"## {name}",
-        "",
+    lines = [f"## {name}", ""]
+    notes = read_as(ds)
+    if notes:
+        lines += ["Read as:", ""] + [f"- {n}" for n in notes] + [""]
+    lines += [
         f"Source `{ds.attrs['source_file']}`, {ds.attrs['handedness']}-handed"
         f"{' (mirrored)' if ds.attrs['handedness'] == 'left' else ''}, body mass {ds.attrs['body_mass_kg']:.1f} kg; "
         f"release at {ds.attrs['release_time_s']:.4f} s in the file.",
@@ -119,8 +148,12 @@ def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str
     if np.isfinite(dl).all():
         lines += ["", f"Driveline's conventions from the lab markers (20 Hz, ISB Y-X-Y; `jaxthrow.isb`): shoulder IR "
                   f"velocity {dl[0]:.0f} deg/s, elbow extension velocity {dl[1]:.0f} deg/s, max ER {dl[2]:.1f} deg."]
-    lines += ["", "Integrated contributions (largest three; trunk to its peak speed, others to release):", ""]
-    lines += _table([[d, _fmt_sources(ds, d)] for d in KEY_DOFS], ["DOF", "sources"])
+    start = 1e3 * float(ds.attrs.get("integral_start_s", -0.2))
+    lines += ["", f"Integrated contributions to each DOF's velocity, from {start:.0f} ms to release (trunk: to its "
+              "peak speed), the four largest by magnitude; the sign is the DOF's (its column says which way is "
+              "+). The net, over all 15 sources (13 generalized forces, V, g), equals the change in velocity over "
+              "the window:", ""]
+    lines += _table(_contribution_rows(ds), ["DOF", "sign", "largest contributions", "net", "velocity change"])
     lines += ["", "The paper's findings on this trial:", ""]
     lines += _table([[f.claim, "yes" if f.holds else "**no**", f.evidence] for f in findings(ds)],
                     ["finding", "holds", "numbers"])  # fmt: skip
@@ -156,11 +189,15 @@ def _safe(name: str) -> str:
 
 
 def write(results: Results, folder: str | os.PathLike, figures: bool = True, extra: list[str] = (),
-          title: str = "jaxthrow analysis", save: bool = True, dofs=PAPER_DOFS) -> list[Path]:  # fmt: skip
+          title: str | None = None, save: bool = True, dofs=PAPER_DOFS) -> list[Path]:  # fmt: skip
     """Save ``results`` (unless ``save`` is false) and write the figures and ``report.md`` into ``folder``;
-    returns the files written. ``dofs``: those drawn as the paper's Figs. 4-9 (``None``: all 13). ``extra``: Markdown lines added after the summary (e.g. the demo's comparison
-    with the ground truth)."""
+    returns the files written. ``dofs``: those drawn as the paper's Figs. 4-9 (``None``: all 13). ``extra``:
+    Markdown lines added after the summary (e.g. the demo's comparison with the ground truth). ``title``
+    (default: the results' own, else "jaxthrow analysis") is kept in ``results.nc`` for :func:`regenerate`."""
     folder = Path(folder)
+    if title is not None:
+        results.title = title
+    title = results.title or "jaxthrow analysis"
     paths = results.save(folder) if save else []
     lines = [f"# {title}", "", f"{len(results.datasets)} trial(s); configuration in `config.toml`, every array "
              "in `results.nc` (NetCDF, xarray), one row per trial in `summary.csv`.", ""]  # fmt: skip
@@ -178,5 +215,6 @@ def write(results: Results, folder: str | os.PathLike, figures: bool = True, ext
 
 
 def regenerate(folder: str | os.PathLike) -> list[Path]:
-    """Redraw the figures and the report of a saved results folder from its ``results.nc`` and config."""
+    """Redraw the figures and the report of a saved results folder from its ``results.nc`` and config (with the
+    title it was written with)."""
     return write(load(folder), folder, save=False)

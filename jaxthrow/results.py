@@ -1,13 +1,25 @@
 """Results of :func:`jaxthrow.analyze`: labelled arrays (xarray, saved as NetCDF) and a per-trial summary.
 
 A results folder holds ``results.nc`` (every array of every trial), ``summary.csv`` (one row per trial, units
-in the column names), ``config.toml`` (the configuration that made it) and, from :mod:`jaxthrow.report`,
-figures and a report. :func:`load` reads a folder back.
+in the column names), ``config.toml`` (the configuration that made it), a copy of the marker mapping (and of a
+body-segment table) when the configuration names a file, ``mapping.toml`` (``bsip.csv``), to which
+``config.toml`` refers relatively, and, from :mod:`jaxthrow.report`, figures and a report. :func:`load` reads a
+folder back; ``jaxthrow analyze FILE --config DIR/config.toml``, from any directory, analyses a trial again
+exactly as it was.
+
+Units, the one convention: **SI in** ``results.nc`` **and in every array** (m, kg, s, N, N m; angles in rad,
+angular velocities in rad/s, angular accelerations in rad/s^2; time in s from ball release); the **reports,
+figures and** ``summary.csv`` **show angles in deg, angular velocities in deg/s and times in ms** (the column
+names and axis labels say so). Every data variable of ``results.nc`` carries ``units`` and ``long_name``
+attributes (``units = "1"``: dimensionless, a flag, a count or text), through :meth:`Results.save` and
+:func:`load`.
 
 Dimensions and coordinates: ``trial`` (names), ``time`` (s, 0 at ball release), ``dof`` (the 13 DOF names),
 ``source`` (the 13 DOF names: each generalized force; ``V``: velocity-dependent; ``g``: gravity), ``component``
 (:data:`jaxthrow.VELOCITY_COMPONENT_NAMES`), ``marker``, ``joint`` (shoulder, elbow, wrist), ``axis``
-(x, y, z of the joint's proximal segment). Every variable has ``units`` and ``long_name`` attributes.
+(x, y, z of the joint's proximal segment). Per trial, its attributes (``source_file``, ``handedness``,
+``body_mass_kg``, ``release_time_s``, ``filter``, ``ik_markers``, ``calibration_iterations``, ``read_as``: what
+the readers and the mapping did, :func:`read_as`) are stored in ``results.nc`` as ``trial``-indexed variables.
 """
 
 from __future__ import annotations
@@ -15,6 +27,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +35,8 @@ import numpy as np
 import xarray as xr
 
 from .calibration import parameters
-from .config import Config, load_config
+from .config import Config, is_path, load_config
+from .gaps import describe as describe_gaps
 from .iaa import VELOCITY_COMPONENT_NAMES
 from .models import HIRASHIMA_DOFS
 
@@ -60,9 +74,12 @@ _VARS = {  # name: (dims, units, long name)
                      "proximal segment's axes"),
     "joint_force": (("time", "joint", "axis"), "N", "force at the joint centre on the distal side, "
                     "proximal segment's axes"),
-    "elbow_varus_moment": (("time",), "N m", "elbow varus moment (positive resists valgus)"),
-    "shoulder_ir_moment": (("time",), "N m", "shoulder internal-rotation moment"),
-    "hand_speed": (("time",), "m/s", "speed of MP (3rd metacarpophalangeal joint)"),
+    "elbow_varus_moment": (("time",), "N m", "elbow varus moment (positive resists valgus; "
+                           "jaxthrow.clinical_moments)"),
+    "shoulder_ir_moment": (("time",), "N m", "shoulder internal-rotation moment (positive internal; "
+                           "jaxthrow.clinical_moments)"),
+    "hand_speed": (("time",), "m/s", "speed of MP (the hand: the paper's 3rd metacarpophalangeal joint, or the "
+                   "mapping's stand-in for it)"),
     "marker_residual_mm": (("time", "marker"), "mm", "distance of each model marker from its measurement"),
     "ik_converged": (("time",), "1", "inverse kinematics converged at this frame"),
     "contribution": (("dof", "source"), _dof_units("qd"),
@@ -89,11 +106,61 @@ DRIVELINE_METRICS = ("max_shoulder_internal_rotational_velo", "max_elbow_extensi
                      "max_shoulder_external_rotation")  # fmt: skip
 
 
+_COORD_ATTRS = {  # coordinate: (units, long name)
+    "time": ("s", "time from ball release"),
+    "dof": ("1", "degree of freedom of the 13-DOF model"),
+    "source": ("1", "induced-acceleration source: each DOF's generalized force, V (velocity-dependent), g (gravity)"),
+    "component": ("1", "kinematic component of V (Hirashima et al. 2008, Eqs. 6-7)"),
+    "marker": ("1", "model marker: the seven virtual markers, then the lab markers"),
+    "driveline_metric": ("1", "Driveline's metric name"),
+    "joint": ("1", "joint"),
+    "axis": ("1", "x, y, z of the frame the variable names"),
+    "segment": ("1", "segment of the 13-DOF model"),
+}  # fmt: skip
+_TRIAL_VARS = {  # per-trial attribute stored as a variable: (units, long name)
+    "source_file": ("1", "the marker file the trial was read from"),
+    "handedness": ("1", "throwing hand (a left-hander's markers are mirrored y -> -y)"),
+    "body_mass_kg": ("kg", "body mass"),
+    "release_time_s": ("s", "ball release, from the file's first frame"),
+    "filter": ("1", "what was low-passed"),
+    "ik_markers": ("1", "the markers the IK fitted (lab or virtual)"),
+    "ik_method": ("1", "the IK: frames (each frame apart) or trajectory (all frames, a smoothness prior)"),
+    "calibration_iterations": ("1", "subject calibration steps (-1: no calibration)"),
+    "read_as": ("1", "what the readers and the mapping did, one line each"),
+    "filled_gaps": ("1", "gaps filled by a cubic spline (gaps.max_fill_s): marker frames first-last of the file"),
+    "segment_mass_kg": ("kg", "mass of each segment"),
+}  # fmt: skip
+
+
+def _read_as(prepared, config: Config, name: str) -> list[str]:
+    """What was done to the trial on its way in (:func:`read_as`)."""
+    trial = prepared.trial
+    notes = list(trial.notes)
+    if not any("converted" in n or "units" in n.lower() or "Units" in n for n in notes):
+        notes.insert(0, f"coordinates in {trial.units}, as read (no unit conversion)")
+    how = "detected (the faster wrist)" if config.handedness == "auto" else "given (markers.handedness or --hand)"
+    notes.append(f"{prepared.handedness}-handed, {how}")
+    if prepared.handedness == "left":
+        notes.append("left-hander mirrored y -> -y in the model frame, so that the analysis sees a right-hander")
+    base = trial.metadata.get("trial") or trial.metadata.get("session_pitch") or trial.path.stem
+    if name != base:
+        notes.append(f"trial name {base!r} already taken in this batch; named {name!r}")
+    return notes
+
+
+def read_as(ds: xr.Dataset) -> list[str]:
+    """What the readers, the mapping and the batch did to one trial's data before the analysis, one sentence
+    each: units converted, prefixes stripped, gaps, the handedness detected or given and a left-hander mirrored,
+    a duplicate trial name renamed (from the trial's ``notes`` and the pipeline's choices)."""
+    text = str(ds.attrs.get("read_as", ""))
+    return [s for s in text.split("\n") if s]
+
+
 def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
     """One trial's :class:`xarray.Dataset` from :func:`jaxthrow.pipeline.prepare` and its analysis."""
     a = analysis._asdict()
     a["ik_converged"] = a.pop("converged")
-    a["measured_markers"] = prepared.markers
+    a["measured_markers"] = prepared.markers[prepared.margin : len(prepared.markers) - prepared.margin]
     a["cutoff_hz"] = prepared.cutoff_hz
     m = prepared.model
     a["marker_weight"] = prepared.weights
@@ -110,7 +177,7 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
     a["driveline_metrics"] = np.full(3, np.nan) if dl is None else np.asarray(dl, dtype=float)
     data = {k: (dims, np.asarray(a[k]), {"units": u, "long_name": ln}) for k, (dims, u, ln) in _VARS.items()}
     coords = {
-        "time": ("time", np.asarray(a["t"]), {"units": "s", "long_name": "time from ball release"}),
+        "time": np.asarray(a["t"]),
         "dof": list(HIRASHIMA_DOFS),
         "source": list(HIRASHIMA_DOFS) + ["V", "g"],
         "component": list(VELOCITY_COMPONENT_NAMES),
@@ -119,6 +186,7 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
         "joint": ["shoulder", "elbow", "wrist"],
         "axis": ["x", "y", "z"],
     }
+    coords = {k: (k, v, dict(zip(("units", "long_name"), _COORD_ATTRS[k]))) for k, v in coords.items()}
     attrs = {
         "trial": name,
         "source_file": str(prepared.trial.path),
@@ -126,14 +194,20 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
         "body_mass_kg": prepared.body_mass_kg,
         "release_time_s": prepared.release_time_s,
         "filter": (f"joint angles low-passed at {config.cutoff_hz:g} Hz after IK of the unfiltered markers"
-                   if config.domain == "angles" else "markers low-passed before IK (cutoff_hz per marker)"),
+                   if config.domain == "angles" else
+                   "unfiltered markers, all frames fitted at once with a prior on q's "
+                   f"{('acceleration', 'jerk')[config.ik_smoothing - 2]} (at the fitted markers' median cutoff_hz)"
+                   if config.ik_method == "trajectory" else "markers low-passed before IK (cutoff_hz per marker)"),
         "window_start_s": config.integral_start_s,
         "integral_start_s": config.integral_start_s,
         "resimulation_start_s": config.resimulation_start_s,
         "segment_mass_kg": np.asarray(prepared.model.segment_mass),
         "segment_names": " ".join(prepared.model.segment_names),
         "ik_markers": "lab" if cal is not None else "virtual",
+        "ik_method": config.ik_method,
         "calibration_iterations": -1 if cal is None else int(cal.iterations),
+        "read_as": "\n".join(_read_as(prepared, config, name)),
+        "filled_gaps": describe_gaps(getattr(prepared, "filled_gaps", ()), prepared.trial.rate),
     }
     return xr.Dataset(data, coords, attrs)
 
@@ -190,6 +264,7 @@ class Results:
     datasets: list[xr.Dataset]
     config: Config
     failures: dict[str, str] = field(default_factory=dict)
+    title: str | None = None  # the report's title (jaxthrow.report.write), kept in results.nc
 
     @property
     def summary(self) -> list[dict]:
@@ -213,25 +288,54 @@ class Results:
             combine_attrs="drop",
         )
         stacked = stacked.assign_coords(trial=self.names)
+        for k, v in stacked.variables.items():  # concat keeps no attributes: every variable gets its own back
+            units, long_name = _VARS[k][1:] if k in _VARS else _TRIAL_VARS.get(k) or _COORD_ATTRS.get(k, (None, None))
+            if k == "trial":
+                units, long_name = "1", "trial name"
+            v.attrs.update({"units": units, "long_name": long_name})
         stacked.attrs = {"jaxthrow": "results of jaxthrow.analyze", "failures": json.dumps(self.failures)}
-        stacked.to_netcdf(paths[0], engine="scipy")
-        with open(paths[1], "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS)
-            w.writeheader()
-            for row in self.summary:
-                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-        paths[2].write_text(self.config.to_toml())
+        if self.title:
+            stacked.attrs["title"] = self.title
+        _atomic(paths[0], lambda p: stacked.to_netcdf(p, engine="scipy"))
+
+        def summary(p):
+            with open(p, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS)
+                w.writeheader()
+                for row in self.summary:
+                    w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+
+        _atomic(paths[1], summary)
+        config = self.config
+        for key, name in (("mapping", "mapping.toml"), ("bsip", "bsip.csv")):
+            value = getattr(config, key)
+            if is_path(value):  # a file, not a bundled name: copied beside config.toml, which names it relatively
+                source, copy = Path(value), folder / name
+                if not copy.exists() or not copy.samefile(source):
+                    shutil.copyfile(source, copy)
+                paths.append(copy)
+                config = config.replace(**{key: name})
+        _atomic(paths[2], lambda p: p.write_text(config.to_toml()))
         return paths
 
 
+def _atomic(path: Path, write):
+    """``write(tmp)`` to a temporary file beside ``path``, then moved onto it (``os.replace``): an interrupted
+    write never leaves a truncated file."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    write(tmp)
+    os.replace(tmp, path)
+
+
 _TRIAL_ATTRS = ("source_file", "handedness", "body_mass_kg", "release_time_s", "filter", "ik_markers",
-                "calibration_iterations")
+                "ik_method", "calibration_iterations", "read_as", "filled_gaps")
+_OPTIONAL_ATTRS = {"read_as": "", "filled_gaps": "", "ik_method": "frames"}  # absent from older folders
 
 
 def _attrs_as_vars(ds: xr.Dataset) -> xr.Dataset:
     ds = ds.copy()
     for k in _TRIAL_ATTRS:
-        ds[k] = ((), ds.attrs[k])
+        ds[k] = ((), ds.attrs.get(k, _OPTIONAL_ATTRS.get(k)))
     ds["segment_mass_kg"] = (("segment",), ds.attrs["segment_mass_kg"], {"units": "kg"})
     ds = ds.assign_coords(segment=ds.attrs["segment_names"].split())
     return ds
@@ -246,6 +350,9 @@ def load(folder: str | os.PathLike) -> Results:
     config = load_config(folder / "config.toml")
     with xr.open_dataset(path, engine="scipy") as f:
         stacked = f.load()
+    for k, v in _OPTIONAL_ATTRS.items():
+        if k not in stacked.variables:
+            stacked[k] = (("trial",), np.full(stacked.sizes["trial"], v, dtype=object))
     missing = sorted((set(_VARS) | set(_TRIAL_ATTRS)) - set(stacked.variables))
     if missing:
         raise ValueError(
@@ -263,4 +370,4 @@ def load(folder: str | os.PathLike) -> Results:
             "integral_start_s": config.integral_start_s, "resimulation_start_s": config.resimulation_start_s,
         }  # fmt: skip
         datasets.append(ds)
-    return Results(datasets, config, json.loads(stacked.attrs.get("failures", "{}")))
+    return Results(datasets, config, json.loads(stacked.attrs.get("failures", "{}")), stacked.attrs.get("title"))

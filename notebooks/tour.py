@@ -73,10 +73,10 @@ print(
 # ## 2. Map the lab's markers to the model's
 #
 # The 13-DOF model of Hirashima et al. needs seven virtual markers: two on the trunk (`T-LOW`, `T-UP`), the
-# shoulder, elbow and wrist joint centres (`SHO`, `ELB`, `WR-R`, `WR-U`) and the hand (`MP`, the third
-# metacarpophalangeal joint). A mapping file (TOML) says how each is made from the lab's markers, and how the
-# lab's axes turn into the model's; `"driveline"` is bundled. The throwing arm is detected from the faster
-# wrist.
+# shoulder, elbow and wrist joint centres (`SHO`, `ELB`, `WR-R`, `WR-U`) and the hand (`MP`: in the paper the
+# third metacarpophalangeal joint; Driveline's hand marker `RFIN`, near the 2nd metacarpal head, stands in for
+# it). A mapping file (TOML) says how each is made from the lab's markers, and how the lab's axes turn into the
+# model's; `"driveline"` is bundled. The throwing arm is detected from the faster wrist.
 
 # %%
 vm = jt.mapping.map_markers(trial)
@@ -141,10 +141,12 @@ ds  # noqa: B018 (a notebook displays the last expression)
 # ## 5. Inverse kinematics: how well does the model fit the markers?
 #
 # The rigid 13-DOF model cannot follow every marker exactly; the residual is each model marker's distance
-# from its measurement (`marker_residual_mm`, time x marker). The arm's markers fit within a few
-# millimetres; the trunk is one rigid segment from the pelvis to the neck, so its markers, and the shoulder
-# that rides on it, fit only to a centimetre or two. A marker far worse than its neighbours points at a
-# mapping or a marker-placement problem.
+# from its measurement (`marker_residual_mm`, time x marker). With the Driveline mapping the IK fits its lab
+# markers (weight > 0; the residual figure shows those); the seven virtual markers are measured but not fitted,
+# and their residual, about a centimetre at SHO and ELB (13-14 mm on this pitch), is how far the calibrated
+# joint centres lie from the mapping's rules (the acromion moved down a fixed fraction, the mid-epicondyles),
+# not a misfit. The trunk is one rigid segment from the pelvis to the neck, so its markers fit only to a
+# centimetre or two. A marker far worse than its neighbours points at a mapping or a marker-placement problem.
 
 # %%
 mean = ds.marker_residual_mm.mean("time")

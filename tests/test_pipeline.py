@@ -217,6 +217,10 @@ def test_config_file_round_trip_and_errors(tmp_path):
         "[window]\nstart_s = -0.1\n": "start_s <= integral_start_s",
         "[subject]\nbody_mass_kg = true\n": "subject.body_mass_kg = True",
         "[window\n": "not valid TOML",
+        "[ik]\nmethod = 'trajectory'\n[filter]\ndomain = 'angles'\ncutoff_hz = 20\n": (
+            "ik.method = 'trajectory' smooths the joint angles in the fit: filter.domain must be 'markers'"
+        ),
+        "[ik]\nsmoothing = 4\n": "ik.smoothing = 4, expected 2 (acceleration) or 3 (jerk)",
     }
     for text, message in cases.items():
         path.write_text(text)
@@ -236,9 +240,30 @@ def test_bad_trials_are_refused(pitch):
         pipeline.prepare(trial, SYNTH.replace(body_mass_kg=None))
     with pytest.raises(ValueError, match="not below the Nyquist"):
         pipeline.prepare(trial, SYNTH.replace(residual_grid_hz=(1.0, 120.0, 1.0)))
-    gap = synthetic.sample_markers(pitch, rate=200.0, gaps=[("ELB", 10, 12)])
-    with pytest.raises(ValueError, match="ELB"):
-        pipeline.prepare(gap, SYNTH)
+    # gaps (gaps.max_fill_s = 0.03 s: 6 frames at 200 Hz): a short one filled and listed, a long one inside the
+    # analysis window refused naming the marker and frames, one outside it cut off
+    release = float(trial.metadata["release_time_s"])
+    r = round(release * 200)
+    filled = pipeline.prepare(synthetic.sample_markers(pitch, rate=200.0, gaps=[("ELB", r - 20, r - 16)]), SYNTH)
+    assert filled.filled_gaps == (jt.io.Gap("ELB", r - 20, r - 16),)
+    assert filled.release_time_s == pytest.approx(release)
+    assert any("ELB frames" in n and "cubic spline" in n for n in filled.trial.notes)
+    long = synthetic.sample_markers(pitch, rate=200.0, gaps=[("ELB", r - 20, r - 10)])
+    a, b = int(np.floor((release - 0.25 - 0.02) * 200)), int(np.ceil((release + 0.05 + 0.02) * 200))
+    with pytest.raises(ValueError) as e:
+        pipeline.prepare(long, SYNTH)
+    assert str(e.value) == (
+        f"{long.path}: gap inside the analysis window (frames {a}-{b}) longer than gaps.max_fill_s (6 frames) or at "
+        f"an end of the file: ELB frames {r - 20}-{r - 10} (11, 55.0 ms); fill them, or raise gaps.max_fill_s"
+    )
+    outside = pipeline.prepare(synthetic.sample_markers(pitch, rate=200.0, gaps=[("ELB", 0, a - 3)]), SYNTH)
+    assert outside.release_time_s == pytest.approx(release) and "cut to frames" in outside.trial.notes[-1]
+    # ik.method = "trajectory" fits 40 ms more on either side of the window: a trial that ends 20 ms after the
+    # window (70 ms after release) is refused, naming the margin
+    end = round((release + 0.07) * 200)
+    with pytest.raises(ValueError, match=r"ms around release at .* and 40 ms either side for ik.method = 'traj"):
+        pipeline.prepare(dataclasses.replace(trial, markers=trial.markers[:end]),
+                         SYNTH.replace(ik_method="trajectory"))  # fmt: skip
     r = jt.analyze_many([trial, short], SYNTH.replace(cutoff_hz=90.0))
     assert len(r.datasets) == 1 and list(r.failures) == [str(short.path)]
 
@@ -250,6 +275,9 @@ def test_results_save_and_load(exact, tmp_path):
     assert back.config == SYNTH and back.names == r.names
     for k in exact.data_vars:
         np.testing.assert_array_equal(back[0][k].values, exact[k].values)
+    for k in exact.variables:  # units and long names through save and load (issue 19)
+        assert exact[k].attrs["units"] and exact[k].attrs["long_name"], k
+        assert back[0][k].attrs == exact[k].attrs, k
     assert back[0].attrs["release_time_s"] == exact.attrs["release_time_s"]
     with open(tmp_path / "summary.csv", newline="") as f:
         rows = list(csv.DictReader(f))

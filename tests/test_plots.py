@@ -179,13 +179,13 @@ def test_fig_dof(results, dof):
     bars = fig.get_axes()[3]
     assert len(bars.patches) == 15
     assert _has_data(bars) or dof == "trunk_UD"  # its |qd| peaks at the window's start: empty window
-    assert [t.get_text() for t in bars.get_yticklabels()][-2:] == ["V", "G"]
+    assert [t.get_text() for t in bars.get_yticklabels()][-2:] == ["V", "g"]
 
 
 def test_labels():
     assert plots.source_label("shoulder_IE") == "τ shoulder IE"
     assert plots.source_label("trunk_FB") == "F trunk FB"
-    assert plots.source_label("g") == "G" and plots.source_label("V") == "V"
+    assert plots.source_label("g") == "g" and plots.source_label("V") == "V"
     assert plots.component_label("Bg1") == "$B_{g1}$" and plots.component_label("A0") == "$A_{0}$"
 
 
@@ -264,3 +264,18 @@ def test_analysis_window(results):
     assert t0 == -0.2 and t1 == float(qd["time"][int(np.argmax(np.abs(qd.values)))])
     ds = results.assign(window_end_s=("dof", np.full(len(HIRASHIMA_DOFS), -0.05)))
     assert plots.analysis_window(ds, "trunk_LR") == (-0.2, -0.05)
+
+
+def test_axes_say_which_way_is_positive_and_moments_are_named_anatomically(results):
+    fig = plots.fig_dof(results, "elbow_EF")
+    ax_v, _, ax_f, ax_d = fig.get_axes()
+    assert ax_v.get_ylabel() == "velocity (10$^{3}$ deg/s)\n+ flexion, − extension"
+    assert ax_f.get_ylabel().endswith("\n+ flexion, − extension")
+    net = float(np.degrees(results["contribution"].sel(dof="elbow_EF").sum()))
+    assert ax_d.get_xlabel() == f"integrated acceleration (deg/s)\n+ flexion, − extension\nnet {net:+.4g} = change in velocity"
+    fig = plots.fig_joint_torques(results)
+    labels = [t.get_text() for ax in fig.get_axes() for t in ax.get_legend().get_texts()]
+    assert not any("M_" in s for s in labels)
+    assert "varus + (at 90° flexion) (y)" in labels and "internal rotation + (y)" in labels
+    assert "varus +, valgus − (clinical)" in labels and "internal rotation +" in labels
+    assert plots.sign_label("shoulder_IE") == "+ internal rotation, − external rotation"

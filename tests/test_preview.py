@@ -74,7 +74,6 @@ def test_cli_user_errors_are_one_line(tmp_path):
         ("preview", str(unknown)): "someone.c3d: body mass unknown",
         ("preview", "--body-mass", "-1"): "--body-mass -1.0: expected a positive mass",
         ("preview", "--hand", "both"): "argument --hand: invalid choice",
-        (): "required: command",
     }
     for argv, message in cases.items():
         rc, out, err = _run(list(argv))

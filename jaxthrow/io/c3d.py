@@ -6,12 +6,12 @@ parameter is taken to be in mm, the C3D default, and the trial's ``notes`` say s
 any subject prefix (``Subject:RSHO``, ``Skeleton_001_RSHO`` -> ``RSHO``). Gaps (NaN, or a marker at
 exactly (0, 0, 0), which is how many systems write a missing sample) become NaN and are listed by
 :meth:`Trial.gaps`. Body mass and height come from the bundled Driveline ``metadata.csv`` when the
-file's name is listed there, else they are ``None``.
+file's name is listed there (:func:`jaxthrow.metadata.bundled`), else they are ``None``; a table of one's own
+is applied by the pipeline (``subject.metadata``, :mod:`jaxthrow.metadata`).
 """
 
 from __future__ import annotations
 
-import csv
 import difflib
 import os
 import re
@@ -23,8 +23,19 @@ from typing import NamedTuple
 import ezc3d
 import numpy as np
 
+from .. import metadata
+
 UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 _PREFIX = re.compile(r"^(?:.*:)?(?:Skeleton_\d+_)?")
+
+
+def strip_prefixes(raw) -> tuple[tuple[str, ...], list[str]]:
+    """Labels without their subject prefixes (``Subject:RSHO``, ``Skeleton_001_RSHO`` -> ``RSHO``), and the
+    note that says which prefixes went (empty if none)."""
+    labels = tuple(_PREFIX.sub("", s.strip()) for s in raw)
+    gone = sorted({s.strip()[: len(s.strip()) - len(x)] for s, x in zip(raw, labels) if s.strip() != x})
+    n = sum(s.strip() != x for s, x in zip(raw, labels))
+    return labels, ([f"stripped the prefix {', '.join(map(repr, gone))} from {n} labels"] if n else [])
 
 
 class Gap(NamedTuple):
@@ -41,7 +52,7 @@ class Trial:
 
     ``markers (T, M, 3)`` in metres, lab frame, NaN in gaps; ``labels`` (M names, prefixes
     stripped); ``rate`` (Hz); ``path`` the source file; ``body_mass`` (kg) and ``height`` (m) where
-    known; ``metadata`` the file's row of the bundled ``metadata.csv`` (empty if not listed);
+    known; ``metadata`` the file's row of a metadata table (:mod:`jaxthrow.metadata`; empty if not listed);
     ``units`` the file's ``POINT:UNITS``; ``notes`` what was assumed or changed on reading.
     """
 
@@ -95,11 +106,6 @@ def bundled_trials() -> tuple[Path, ...]:
     return tuple(sorted(driveline_dir().glob("*.c3d")))
 
 
-def _metadata(path: Path) -> dict[str, str]:
-    with open(driveline_dir() / "metadata.csv", newline="") as f:
-        return next((row for row in csv.DictReader(f) if row["filename_new"] == path.name), {})
-
-
 def read_c3d(path: str | os.PathLike) -> Trial:
     """Read the markers of a C3D file into a :class:`Trial` (metres; see the module docstring).
 
@@ -133,7 +139,8 @@ def read_c3d(path: str | os.PathLike) -> Trial:
         notes.append(f"converted {units} to m")
 
     raw = [s for key in ("LABELS", "LABELS2", "LABELS3") if key in point for s in point[key]["value"]]
-    labels = tuple(_PREFIX.sub("", s.strip()) for s in raw[: xyz.shape[1]])
+    labels, stripped = strip_prefixes(raw[: xyz.shape[1]])
+    notes += stripped
     if len(labels) != xyz.shape[1] or "" in labels:
         raise ValueError(
             f"{path}: {xyz.shape[1]} markers but labels {labels}, expected one non-empty label each"
@@ -149,15 +156,5 @@ def read_c3d(path: str | os.PathLike) -> Trial:
     xyz[zero] = np.nan
     xyz.flags.writeable = False
 
-    meta = _metadata(path)
-    return Trial(
-        path=path,
-        labels=labels,
-        markers=xyz,
-        rate=rate,
-        body_mass=float(meta["session_mass_kg"]) if meta else None,
-        height=float(meta["session_height_m"]) if meta else None,
-        metadata=meta,
-        units=units,
-        notes=tuple(notes),
-    )
+    trial = Trial(path=path, labels=labels, markers=xyz, rate=rate, units=units, notes=tuple(notes))
+    return metadata.apply(trial, metadata.bundled().find(path))

@@ -7,7 +7,7 @@ TRC (tab-separated): line 1 ``PathFileType 4 (X/Y/Z) name``; line 2 the keys ``D
 NumFrames NumMarkers Units ...`` and line 3 their values; line 4 ``Frame# Time`` and the marker names
 (each followed by two empty cells); line 5 ``X1 Y1 Z1 X2 ...``; then one row per frame, ``Frame# Time
 x y z ...``. Blank lines are skipped. ``Units`` (m, cm or mm) is converted to metres; a ``units=``
-argument overrides it.
+argument overrides it, and ``default_units=`` (the mapping's ``meta.units``) serves a header without one.
 
 CSV (comma-separated, one header row): a ``time`` column (s), an optional ``frame`` column (ignored),
 and three columns per marker named ``<marker>_x``, ``<marker>_y``, ``<marker>_z`` (``.x``/``.X`` and
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .c3d import _PREFIX, UNITS, Trial
+from .c3d import UNITS, Trial, strip_prefixes
 
 _AXIS = re.compile(r"^(.+)[_.]([xyzXYZ])$")
 
@@ -89,10 +89,11 @@ def _trial(path, labels, rows, lines, units, scale, rate, notes) -> Trial:
     )
 
 
-def read_trc(path: str | os.PathLike, units: str | None = None) -> Trial:
+def read_trc(path: str | os.PathLike, units: str | None = None, default_units: str | None = None) -> Trial:
     """Read a TRC file into a :class:`Trial` (metres; format in the module docstring).
 
-    ``units`` (m, cm, mm) overrides the header's ``Units``. ``ValueError`` naming the file (and the
+    ``units`` (m, cm, mm) overrides the header's ``Units``; ``default_units`` is taken where the header has
+    none (the header wins over it, as a C3D's ``POINT:UNITS`` does). ``ValueError`` naming the file (and the
     line or frame) for: a missing file, a header that is not TRC, a bad ``DataRate``, unknown units,
     a marker-name count other than ``NumMarkers``, a ragged row, fewer or more rows than
     ``NumFrames`` (a truncated file), and time that is missing or does not increase evenly.
@@ -109,7 +110,11 @@ def read_trc(path: str | os.PathLike, units: str | None = None) -> Trial:
         if key not in header:
             raise ValueError(f"{path}: line 2 has no {key!r}, expected the TRC header keys")
     notes = []
-    if units is None:
+    if units is None and not header.get("Units") and default_units is not None:
+        units = default_units
+        scale = _unit(path, units, "units")
+        notes.append(f"no Units in the header; read as {units} (the mapping's or the configuration's units)")
+    elif units is None:
         units = header.get("Units")
         scale = _unit(path, units, "the header's Units (line 3)")
     else:
@@ -126,7 +131,9 @@ def read_trc(path: str | os.PathLike, units: str | None = None) -> Trial:
     except ValueError:
         raise ValueError(f"{path}: line 3 DataRate/NumFrames/NumMarkers not numbers: {lines[2]!r}") from None
 
-    names = [_PREFIX.sub("", s.strip()) for s in lines[3].split("\t")[2:] if s.strip()]
+    names, stripped = strip_prefixes([s for s in lines[3].split("\t")[2:] if s.strip()])
+    names = list(names)
+    notes += stripped
     if len(names) != n_markers:
         raise ValueError(f"{path}: line 4 names {len(names)} markers, expected NumMarkers = {n_markers}")
     width = 2 + 3 * n_markers
@@ -179,7 +186,7 @@ def read_csv_markers(path: str | os.PathLike, rate: float | None = None, units: 
         m = _AXIS.match(s)
         if not m:
             raise ValueError(f"{path}: column {j + 1} {s!r} (line 1), expected <marker>_x, _y or _z")
-        cols.setdefault(_PREFIX.sub("", m.group(1)), {})[m.group(2).lower()] = j
+        cols.setdefault(m.group(1), {})[m.group(2).lower()] = j
     for name, axes in cols.items():
         if sorted(axes) != ["x", "y", "z"]:
             raise ValueError(f"{path}: marker {name!r} has columns for {sorted(axes)}, expected x, y and z")
@@ -195,5 +202,10 @@ def read_csv_markers(path: str | os.PathLike, rate: float | None = None, units: 
             )
         rows.append([_number(cells[j]) for j in order])
         where.append(i)
-    notes = [] if units == "m" else [f"converted {units} to m"]
+    labels, notes = strip_prefixes(list(cols))
+    if len(set(labels)) == len(labels):  # else the names stay as they are, prefixes and all
+        cols = dict(zip(labels, cols.values()))
+    else:
+        notes = []
+    notes += [] if units == "m" else [f"converted {units} to m"]
     return _trial(path, list(cols), rows, where, units, scale, rate, notes)

@@ -1,0 +1,138 @@
+"""A resumable batch (``jaxthrow batch``): each trial's results are written as they complete, and a rerun of
+the same command skips the trials already done.
+
+An output folder holds ``trials/<file name>/`` for every trial analysed (a results folder of its own:
+``results.nc``, ``summary.csv``, ``config.toml``; :func:`jaxthrow.results.load` reads it), ``summary.csv``
+(one row per trial done so far, rewritten after every step), and at the end the combined ``results.nc``,
+``config.toml``, figures and ``report.md`` (:func:`jaxthrow.report.write`). Every file is written to a
+temporary name and moved into place (``os.replace``), so an interrupted run leaves no truncated file; it loses
+at most the step in flight: ``chunk`` trials per core, prepared, then analysed vmapped at once.
+
+A rerun with another configuration is refused (``trials/config.toml`` reads differently), unless ``force``: then every
+trial is redone. Trials that failed are tried again.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import shutil
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from .config import Config, load_config
+from .results import SUMMARY_COLUMNS, Results, load
+
+TRIALS = "trials"
+
+
+def trial_folder(out: str | os.PathLike, path: str | os.PathLike) -> Path:
+    """The results folder of the trial file ``path`` in the batch folder ``out``."""
+    return Path(out) / TRIALS / Path(path).name
+
+
+def write_text(path: Path, text: str):
+    """Write ``text`` to ``path`` atomically (a temporary file beside it, then ``os.replace``)."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def save_trial(results: Results, folder: Path):
+    """Save one trial's ``results`` as the folder ``folder``, atomically (a temporary folder, then renamed)."""
+    tmp = folder.with_name(f".{folder.name}.tmp{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    results.save(tmp)
+    if folder.exists():
+        shutil.rmtree(folder)
+    os.replace(tmp, folder)
+
+
+def write_summary(out: Path, folders: Sequence[Path]):
+    """``out/summary.csv``: the rows of the trials' own ``summary.csv``, in the order of ``folders``."""
+    rows, fields = [], None
+    for f in folders:
+        with open(f / "summary.csv", newline="") as fh:
+            r = csv.DictReader(fh)
+            fields = fields or r.fieldnames
+            rows += list(r)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields or list(SUMMARY_COLUMNS), extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+    write_text(out / "summary.csv", buf.getvalue())
+
+
+def _unique(datasets):
+    seen: dict[str, int] = {}
+    for ds in datasets:
+        n = ds.attrs["trial"]
+        seen[n] = seen.get(n, 0) + 1
+        if seen[n] > 1:
+            ds.attrs["trial"] = f"{n}_{seen[n]}"
+    return datasets
+
+
+def _saved_config(path: Path) -> Config | None:
+    try:
+        return load_config(path)
+    except ValueError:  # written by another version of jaxthrow
+        return None
+
+
+def run(files: Sequence[Path], out: str | os.PathLike, config: Config, read: Callable, *, force: bool = False,
+        chunk: int = 8, threads: int | None = None, progress: Callable[[str, int, int], None] | None = None,
+        log: Callable[[str], None] = print) -> tuple[Results, int]:  # fmt: skip
+    """Analyse the trial ``files`` into ``out`` (module docstring); ``read(path)`` reads one (a
+    ``ValueError`` is that trial's failure). Returns the combined :class:`Results` of every trial done (its
+    ``failures``: this run's) and the number skipped as done before. ``log`` gets one line per failure.
+    ``ValueError`` if ``out`` holds another configuration's results and not ``force``."""
+    from .pipeline import analyze_many
+
+    out = Path(out)
+    saved = out / TRIALS / "config.toml"  # the batch's own (save() rewrites the mapping's path in out/'s)
+    if saved.is_file() and not force and _saved_config(saved) != config:
+        raise ValueError(
+            f"{out}: holds results made with another configuration (its trials/config.toml); rerun with that "
+            "configuration, give --force to redo every trial with this one, or choose another --out"
+        )
+    saved.parent.mkdir(parents=True, exist_ok=True)
+    write_text(saved, config.to_toml())
+    done = [p for p in files if not force and (trial_folder(out, p) / "results.nc").is_file()]
+    todo = [p for p in files if p not in set(done)]
+    if threads is None:
+        threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    chunk = max(1, min(chunk, len(todo)))
+    step = chunk * max(1, threads)
+    failures: dict[str, str] = {}
+    offset = [0]
+
+    def overall(stage, n, total):
+        if progress is not None:
+            progress(stage, offset[0] + n, len(todo))
+
+    for i in range(0, len(todo), step):
+        trials = []
+        for p in todo[i : i + step]:
+            try:
+                trials.append(read(p))
+            except ValueError as e:
+                failures[str(p)] = " ".join(str(e).split())
+                log(f"FAILED {Path(p).name}: {failures[str(p)]}")
+                shutil.rmtree(trial_folder(out, p), ignore_errors=True)  # a --force rerun's stale results
+        offset[0] = i + len(todo[i : i + step]) - len(trials)
+        r = analyze_many(trials, config, chunk, progress=overall, pad=True, first_alone=i == 0)
+        for f, why in r.failures.items():
+            failures[f] = why
+            log(f"FAILED {Path(f).name}: {why}")
+            shutil.rmtree(trial_folder(out, f), ignore_errors=True)
+        for ds in r.datasets:
+            save_trial(Results([ds], config), trial_folder(out, ds.attrs["source_file"]))
+        offset[0] = i + len(todo[i : i + step])
+        write_summary(out, [trial_folder(out, p) for p in files if (trial_folder(out, p) / "results.nc").is_file()])
+    if not todo:
+        write_summary(out, [trial_folder(out, p) for p in done])
+    folders = [trial_folder(out, p) for p in files if str(p) not in failures]
+    datasets = [ds for f in folders if (f / "results.nc").is_file() for ds in load(f).datasets]
+    return Results(_unique(datasets), config, failures), len(done)
