@@ -225,10 +225,11 @@ def whittaker_cutoff(lam_prime, fs, order: int = 2):
     return fs / jnp.pi * jnp.arcsin(0.5 * jnp.asarray(lam_prime) ** (-1.0 / (2 * order)))
 
 
-def smoothness_weight(model: Model, q, sigma, fc, fs, order: int = 2):
-    """``lam (nq,)`` for :func:`fit_trajectory` with marker weights ``W = 1 / sigma^2``, from the marker noise ``sigma``
-    (m, ``()`` or ``(n_markers,)``, e.g. Winter's ``residual_cutoff(x, fs).noise_level`` per marker) and a cutoff
-    ``fc`` (Hz, ``()`` or ``(nq,)``, e.g. the markers' residual-analysis cutoff), at the poses ``q (T, nq)``.
+def smoothness_weight(model: Model, q, sigma, fc, fs, order: int = 2, weights=None):
+    """``lam (nq,)`` for :func:`fit_trajectory` with marker weights ``W = weights / sigma^2``, from the noise ``sigma``
+    of a weight-1 marker (m, ``()`` or ``(n_markers,)``, e.g. :func:`marker_noise`) and a cutoff ``fc`` (Hz, ``()``
+    or ``(nq,)``, e.g. the markers' residual-analysis cutoff), at the poses ``q (T, nq)``; ``weights (n_markers,)``
+    (default 1) the markers' relative inverse variances.
 
     ``lam_i = dt^2d (2 sin(pi fc_i / fs))^-2d / s_i^2``, ``s_i^2 = mean_k [(J_k^T W J_k)^-1]_ii``: each DOF is
     given the Whittaker weight of its own cutoff relative to its own data weight ``1 / s_i^2``, the inverse
@@ -241,22 +242,27 @@ def smoothness_weight(model: Model, q, sigma, fc, fs, order: int = 2):
     """
     q = jnp.asarray(q, dtype=jnp.float64)
     nm = len(model.marker_names)
-    w = jnp.broadcast_to(1.0 / jnp.asarray(sigma, dtype=jnp.float64) ** 2, (nm,))
+    w = 1.0 if weights is None else jnp.asarray(weights, dtype=jnp.float64)
+    w = jnp.broadcast_to(w / jnp.asarray(sigma, dtype=jnp.float64) ** 2, (nm,))
     J = jax.vmap(jax.jacfwd(lambda qk: marker_positions(model, qk)))(q)  # (T, nm, 3, nq)
     H = jnp.einsum("tmca,m,tmcb->tab", J, w, J)
     s2 = jnp.mean(jnp.diagonal(jnp.linalg.inv(H), axis1=1, axis2=2), axis=0)
     return (1.0 / fs) ** (2 * order) * whittaker_weight(fc, fs, order) / s2
 
 
-def marker_noise(model: Model, X, q):
-    """Marker noise ``sigma ()`` (m, per coordinate) from the residual of per-frame fits ``q (T, nq)`` of ``X (T,
-    n_markers, 3)`` (e.g. :func:`jaxthrow.inverse_kinematics`): ``sigma^2 = sum |x(q_k) - X_k|^2 / (T (3 n_markers -
-    nq))``, the unbiased estimate of a rigid model that fits exactly (model error counts as noise). Unlike Winter's
-    residual-analysis intercept it does not mistake a fast marker's signal above the noise line for noise."""
+def marker_noise(model: Model, X, q, weights=None):
+    """Marker noise ``sigma ()`` (m, per coordinate, of a weight-1 marker) from the residual of per-frame fits ``q (T,
+    nq)`` of ``X (T, n_markers, 3)`` (e.g. :func:`jaxthrow.inverse_kinematics`) with ``weights (n_markers,)``
+    (default 1; the markers' relative inverse variances, 0: not fitted): ``sigma^2 = sum_k sum_m w_m |x_m(q_k) -
+    X_km|^2 / (T (3 n - nq))``, ``n`` the markers of weight > 0, the unbiased estimate of a rigid model that fits
+    exactly (model error counts as noise). Unlike Winter's residual-analysis intercept it does not mistake a fast
+    marker's signal above the noise line for noise."""
     X = jnp.asarray(X, dtype=jnp.float64)
     x = jax.vmap(lambda qk: marker_positions(model, qk))(jnp.asarray(q, dtype=jnp.float64))
     T, nm = X.shape[0], X.shape[1]
-    return jnp.sqrt(jnp.sum((x - X) ** 2) / (T * (3 * nm - model.nq)))
+    w = jnp.ones(nm) if weights is None else jnp.asarray(weights, dtype=jnp.float64)
+    n = jnp.sum(w > 0)
+    return jnp.sqrt(jnp.einsum("m,tmc->", w, (x - X) ** 2) / (T * (3 * n - model.nq)))
 
 
 class Discrepancy(NamedTuple):

@@ -26,8 +26,9 @@ def truth():
 
 def _run(truth, **kw):
     model, pitch = truth
-    cfg = CFG.replace(**{k: v for k, v in kw.items() if k in ("cutoff_hz",)})
-    trial = synthetic.sample_markers(pitch, rate=360.0, seed=5, **{k: v for k, v in kw.items() if k != "cutoff_hz"})
+    keys = ("cutoff_hz", "ik_method")
+    cfg = CFG.replace(**{k: v for k, v in kw.items() if k in keys})
+    trial = synthetic.sample_markers(pitch, rate=360.0, seed=5, **{k: v for k, v in kw.items() if k not in keys})
     return trial, jt.analyze(trial, cfg)
 
 
@@ -136,6 +137,27 @@ def test_noisy_markers_issue_bars(truth, noisy):
     e = _errors(truth, noisy[1])
     for k, v in e.items():
         assert abs(v) <= (3.0 if k.endswith("_deg") else 5.0), e
+
+
+@pytest.fixture(scope="module")
+def noisy_trajectory(truth):
+    return _run(truth, noise_mm=1.0, skin_mm=2.0, ik_method="trajectory")
+
+
+def test_trajectory_ik_on_noisy_markers(truth, noisy, noisy_trajectory):
+    """``ik.method = "trajectory"`` on the unfiltered noisy markers (residual-analysis cutoffs set its prior)
+    against filtering the markers at 40 Hz, then per-frame IK (``noisy``): the speeds within 5 %, the moments
+    within 8 % (measured: IR -3.3 %, elbow extension +2.6 %, varus +5.9 %, IR moment +5.7 %, against -4.3, +10.9,
+    -20.2 and -18.7 % per frame), every error but the IR speed's smaller than per frame."""
+    e, frames = _errors(truth, noisy_trajectory[1]), _errors(truth, noisy[1])
+    assert abs(e["shoulder_ir_velocity_peak_deg_s"]) <= 5.0 and abs(e["elbow_extension_velocity_peak_deg_s"]) <= 5.0, e
+    assert abs(e["elbow_varus_moment_peak_Nm"]) <= 8.0 and abs(e["shoulder_ir_moment_peak_Nm"]) <= 8.0, e
+    assert abs(e["shoulder_er_max_deg"]) <= 3.0, e
+    for k in ("elbow_extension_velocity_peak_deg_s", "elbow_varus_moment_peak_Nm", "shoulder_ir_moment_peak_Nm"):
+        assert abs(e[k]) < abs(frames[k]), (k, e, frames)
+    ds = noisy_trajectory[1][0]
+    assert ds.ik_converged.values.all() and ds.attrs["ik_method"] == "trajectory"
+    assert ds.sizes["time"] == noisy[1][0].sizes["time"]  # the margins are cut off
 
 
 def test_calibrate_recovers_parameters_from_a_perturbed_guess(truth):
