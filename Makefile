@@ -18,9 +18,10 @@ demo: $(STAMP)
 	$(BIN)/jaxthrow demo
 
 # The suite spends most of its time compiling, one test at a time per process: one worker per core
-# (pytest-xdist), at most 4 (each holds its compiled functions in memory).
+# (pytest-xdist), at most 4 (each holds its compiled functions in memory); a module's tests on one worker
+# (--dist loadfile), so that its fixtures (a pipeline run on the real pitches, say) are computed once.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto --maxprocesses 4
+	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/dynamics.py

@@ -17,6 +17,7 @@ from jaxthrow import _world
 from jaxthrow import dynamics as dyn
 
 N_TREES, N_STATES = 10, 20
+N_TREES_CI = 4  # trees of test_against_pinocchio in CI; the slow tier runs N_TREES more (each compiles ~15 s)
 
 
 def pin_model(model):
@@ -71,9 +72,9 @@ def states(rng, nq, n):
         yield (rng.uniform(-np.pi, np.pi, nq), rng.normal(scale=3.0, size=nq), rng.normal(scale=20.0, size=nq))
 
 
-def models(rng):
+def models(rng, n_trees=N_TREES):
     yield "13-dof", jt.models.hirashima2008()
-    for k in range(N_TREES):  # 3 to 8 DOFs: the 13-DOF chain covers size, the trees branching
+    for k in range(n_trees):  # 3 to 8 DOFs: the 13-DOF chain covers size, the trees branching
         yield f"tree{k}", random_tree(rng, int(rng.integers(3, 9)))
 
 
@@ -98,9 +99,20 @@ def everything(model):
 
 def test_against_pinocchio(rng):
     """RNEA (with and without external forces), M, V, g, forward dynamics and joint loads on the
-    13-DOF chain and random trees, N_STATES random states each."""
+    13-DOF chain and N_TREES_CI random trees, N_STATES random states each."""
+    _against_pinocchio(rng, models(rng, N_TREES_CI))
+
+
+@pytest.mark.slow  # ~150 s: each tree compiles
+def test_against_pinocchio_more_trees():
+    """:func:`test_against_pinocchio` on N_TREES other random trees."""
+    rng = np.random.default_rng(2024)
+    _against_pinocchio(rng, list(models(rng))[1:])
+
+
+def _against_pinocchio(rng, named_models):
     worst = dict(tau=0.0, M=0.0, V=0.0, g=0.0, fext=0.0, aba=0.0, loads=0.0)
-    for name, model in models(rng):
+    for name, model in named_models:
         P = pin_model(model)
         nq = model.nq
         Q, Qd, Qdd = (np.stack(x) for x in zip(*states(rng, nq, N_STATES)))
