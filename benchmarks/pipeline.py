@@ -1,41 +1,57 @@
-"""Throughput of the whole analysis pipeline on synthetic trials, and of its dynamics stage beside Pinocchio.
+"""Throughput of the whole analysis pipeline, stage by stage, on the bundled real pitches and on synthetic ones,
+and of its dynamics stage beside Pinocchio.
 
-Work: ``--trials`` (100) synthetic pitches (``synthetic_pitch(seed=i)``, markers at 360 Hz with 1 mm noise,
-``sample_markers(seed=1000 + i)``), analysed with ``Config(mapping="virtual", handedness="right",
-body_mass_kg=88.0, method="metadata")``: 601 frames per trial on the 2000 Hz grid from -250 to +50 ms.
+Work:
 
-* ``prepare`` (stages 1-5, per trial: mapping, residual-analysis filter, release, spline resampling, subject
-  model, start pose): trials/s over all trials; the first call (which compiles the filter and spline) apart.
-* ``run_prepared`` (stages 6-8, ``--chunk`` trials vmapped per call: IK, derivatives, inverse dynamics,
-  induced accelerations, velocity decomposition, integrals, RK4 re-simulation): trials/s over all trials;
-  the first call of a chunk (compile + run) apart from a later call of the same chunk.
-* The dynamics stage alone on the same frames (one jitted ``jax.vmap(pipeline._frame, in_axes=(None, 0, 0,
-  0, 0))`` call per trial, the trial's own model; and a lighter ``rnea`` + ``induced_accelerations`` per
-  frame) beside Pinocchio (the URDF export, a Python loop over frames: ``rnea``, ``crba``,
-  ``nonLinearEffects``, ``computeGeneralizedGravity`` and one Cholesky factorization of ``M`` shared by the
-  15 right-hand sides ``[diag(tau), V, g]``, SciPy ``cho_solve``; the ball in the hand before release, as in
-  the pipeline). Pinocchio's ``V = -(nle - g_pin)`` and ``g = -g_pin`` give jaxthrow's seed convention
-  ``M qdd = tau + V + g``; its induced accelerations are checked against the pipeline's.
+* **real**: the bundled Driveline pitches (``jaxthrow/data/driveline/*.c3d``, 360 Hz, lab markers) replicated to
+  ``--real`` (96) trials, analysed with the default ``Config()`` (the driveline mapping, lab markers, subject
+  calibration, IK of all frames at once from the calibration's poses);
+* **synthetic**: ``--trials`` (100) synthetic pitches (``synthetic_pitch(seed=i)``, markers at 360 Hz with 1 mm
+  noise, ``sample_markers(seed=1000 + i)``), ``Config(mapping="virtual", handedness="right", body_mass_kg=88.0,
+  method="metadata")``: the seven virtual markers, IK frame after frame (``lax.scan``).
 
-Times are medians of ``--repeats`` runs; ratios are jaxthrow / Pinocchio (higher is better for jaxthrow).
+Both: 601 frames per trial on the 2000 Hz grid from -250 to +50 ms. Stages, each timed apart (trials/s, the
+median of ``--repeats`` runs, after a first call that compiles):
 
-    python benchmarks/pipeline.py [--trials 100] [--chunk 8] [--repeats 3] [--quick]
+* ``prepare`` (stages 1-5, per trial, one thread: mapping, gaps, filter, release, resampling, subject model and
+  calibration, start poses, plausibility checks);
+* ``IK``, ``dynamics`` (RNEA with the ball until release, joint loads, clinical moments, hand speed), ``IAA``
+  (induced accelerations, the 15 velocity components and their accelerations), ``re-simulation`` (inverse
+  dynamics at every RK4 stage time, RK4 from -150 ms, marker errors): each alone, vmapped over ``--chunk``
+  trials as in ``run_prepared``, chunk after chunk on one thread; the model's structure folded and checked
+  as in the pipeline;
+* ``run_prepared`` (stages 6-8 together, as the pipeline runs them: chunks on one thread per core), and on
+  one thread, beside the sum of its stages;
+* ``write`` (``trial_dataset`` and ``Results.save`` of one trial's folder, atomically, as ``jaxthrow batch``
+  does);
+* the whole, steady state: ``prepare + run_prepared + write`` per trial.
+
+The dynamics stage beside Pinocchio (synthetic trials; ``--no-pinocchio`` skips it): one jitted ``jax.vmap(
+pipeline._frame, in_axes=(None, 0, 0, 0, 0))`` call per trial, the trial's own model, and a lighter ``rnea``
++ ``induced_accelerations`` per frame, against Pinocchio (the URDF export, a Python loop over frames:
+``rnea``, ``crba``, ``nonLinearEffects``, ``computeGeneralizedGravity`` and one Cholesky factorization of
+``M`` shared by the 15 right-hand sides ``[diag(tau), V, g]``, SciPy ``cho_solve``). Pinocchio's ``V = -(nle
+- g_pin)`` and ``g = -g_pin`` give jaxthrow's seed convention ``M qdd = tau + V + g``; its induced
+accelerations are checked against the pipeline's.
+
+    python benchmarks/pipeline.py [--real 96] [--trials 100] [--chunk 8] [--repeats 3] [--quick] [--no-pinocchio]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
+import shutil
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
-
 from timing import median_time
 
 CONFIG = {"mapping": "virtual", "handedness": "right", "body_mass_kg": 88.0, "method": "metadata"}
-
-
 
 
 def make_trials(n):
@@ -46,31 +62,174 @@ def make_trials(n):
     ]
 
 
-def bench_pipeline(trials, config, chunk, repeats):
-    from jaxthrow.pipeline import prepare, run_prepared
+def real_trials(n):
+    """The bundled pitches, replicated to ``n`` trials (each a file of its own name, so the results do not clash)."""
+    from jaxthrow.io import bundled_trials, read_c3d
 
-    out = {}
+    files = [read_c3d(p) for p in bundled_trials()]
+    return [
+        dataclasses.replace(files[i % len(files)], path=Path(f"{i:03d}_{files[i % len(files)].path.name}"))
+        for i in range(n)
+    ]
+
+
+def _stages(config, known):
+    """Stages 6-8 apart, each ``filter_jit(filter_vmap(...))`` over trials as ``pipeline._batch``, in the
+    pipeline's structure assumption and check collection."""
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    from jaxthrow import _guards
+    from jaxthrow import pipeline as pl
+    from jaxthrow.dynamics import assume_structure, joint_loads, rnea
+    from jaxthrow.iaa import induced_and_component_accelerations
+    from jaxthrow.ik import inverse_kinematics
+    from jaxthrow.kinematics import marker_positions
+    from jaxthrow.models import release_ball
+    from jaxthrow.signal import spline_eval, spline_fit
+    from jaxthrow.simulate import marker_errors_mm, resimulate
+
+    def ik(model, X, q0, W):
+        return inverse_kinematics(model, X, weights=W, q0=q0, iterations=config.iterations).q
+
+    def dynamics(model, t, q, qd, qdd):
+        mp = model.marker_index("MP")
+
+        def frame(t, q, qd, qdd):
+            m = release_ball(model, t >= 0.0)
+            tau = rnea(m, q, qd, qdd)
+            loads = joint_loads(m, q, qd, qdd, frame="proximal")
+            clinical = pl._clinical(m, q, loads.moment, None, pl.CLINICAL_DOFS[13])
+            v = jax.jvp(lambda q: marker_positions(model, q)[mp], (q,), (qd,))[1]
+            return tau, loads.moment, loads.force, clinical, jnp.linalg.norm(v)
+
+        return jax.vmap(frame)(t, q, qd, qdd)
+
+    def iaa(model, t, q, qd, tau):
+        return jax.vmap(lambda t, *a: induced_and_component_accelerations(release_ball(model, t >= 0.0), *a))(
+            t, q, qd, tau
+        )
+
+    def resim(model, t, q):
+        s = spline_fit(t, q)
+        start = config.resimulation_start_s
+        ts = start + np.arange(round(-start / pl.RESIM_DT) * 2 + 1) * (pl.RESIM_DT / 2)
+        qs, qds, qdds = (spline_eval(s, ts, d) for d in (0, 1, 2))
+        tau_s = jax.vmap(lambda *a: rnea(model, *a))(qs, qds, qdds)
+        sim = resimulate(model, ts, tau_s, qs[0], qds[0], t_start=start, t_end=0.0, dt=pl.RESIM_DT)
+        zero = int(np.argmin(np.abs(np.asarray(pl.grid_times(config)))))
+        return marker_errors_mm(model, sim.q[-1], q[zero])
+
+    def batched(fn):
+        def one(model, *a):
+            with _guards.collect() as flags, assume_structure(known, models=(model, release_ball(model))):
+                out = fn(model, *a)
+                return out, flags()
+
+        return eqx.filter_jit(eqx.filter_vmap(one))
+
+    return {
+        "IK": batched(ik),
+        "dynamics": batched(dynamics),
+        "IAA": batched(iaa),
+        "re-simulation": batched(resim),
+    }
+
+
+def bench(trials, config, chunk, repeats, label):
+    """Every stage of ``trials`` (module docstring): ``(rows, prepared, analyses)``; rows ``(stage, trials/s,
+    first call s)``."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxthrow import batch, checks
+    from jaxthrow.dynamics import common_structure
+    from jaxthrow.models import release_ball
+    from jaxthrow.pipeline import prepare, run_prepared
+    from jaxthrow.results import Results, trial_dataset
+
+    n, rows = len(trials), []
     t = time.perf_counter()
-    prepare(trials[0], config)
-    out["prepare_first_s"] = time.perf_counter() - t
+    checks.check_prepared(prepare(trials[0], config), config)
+    first = time.perf_counter() - t
     prepared = []
 
     def prep():
-        prepared[:] = [prepare(tr, config) for tr in trials]
+        prepared[:] = [checks.check_prepared(prepare(tr, config), config) for tr in trials]
 
-    out["prepare_s"] = median_time(prep, repeats)
-    first = prepared[: min(chunk, len(prepared))]
+    dt = median_time(prep, repeats)
+    rows.append(("prepare", n / dt, first))
+    parts = [prepared[i : i + chunk] for i in range(0, n, chunk)]
+    parts = [p + [p[0]] * (chunk - len(p)) for p in parts]  # the last chunk padded, as run_prepared does
+    known = common_structure([m for p in prepared for m in (p.model, release_ball(p.model))])
     t = time.perf_counter()
-    run_prepared(first, config, chunk)
-    out["run_first_s"] = time.perf_counter() - t
-    out["run_chunk_s"] = median_time(lambda: run_prepared(first, config, chunk), repeats)
-    analyses = []
+    analyses = run_prepared(prepared, config, chunk)
+    run_first = time.perf_counter() - t
 
-    def run():
-        analyses[:] = run_prepared(prepared, config, chunk)
+    def stack(x):
+        return jnp.asarray(np.stack(x))
 
-    out["run_s"] = median_time(run, repeats)
-    return out, prepared, analyses
+    def model_of(part):
+        return jax.tree.map(lambda *x: jnp.stack(x), *[p.model for p in part])
+
+    by = {id(p): a for p, a in zip(prepared, analyses)}
+    args = {
+        "IK": [
+            (
+                model_of(p),
+                stack([q.markers for q in p]),
+                stack([q.q0 for q in p]),
+                stack([q.weights for q in p]),
+            )
+            for p in parts
+        ],
+        "dynamics": [
+            (model_of(p), *(stack([getattr(by[id(q)], k) for q in p]) for k in ("t", "q", "qd", "qdd")))
+            for p in parts
+        ],
+        "IAA": [
+            (model_of(p), *(stack([getattr(by[id(q)], k) for q in p]) for k in ("t", "q", "qd", "tau")))
+            for p in parts
+        ],
+        "re-simulation": [
+            (model_of(p), *(stack([getattr(by[id(q)], k) for q in p]) for k in ("t", "q"))) for p in parts
+        ],
+    }
+    total = 0.0
+    for name, fn in _stages(config, known).items():
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args[name][0]))
+        first = time.perf_counter() - t
+        dt = median_time(
+            lambda fn=fn, name=name: [jax.block_until_ready(fn(*a)) for a in args[name]], repeats
+        )
+        total += dt
+        rows.append((name, n / dt, first))
+    rows.append(("stages 6-8 apart, summed (one thread)", n / total, None))
+    dt1 = median_time(lambda: run_prepared(prepared, config, chunk, threads=1, first_alone=False), repeats)
+    rows.append(("run_prepared, one thread", n / dt1, run_first))
+    dt_run = median_time(lambda: run_prepared(prepared, config, chunk, first_alone=False), repeats)
+    threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    rows.append((f"run_prepared, {threads} threads (stages 6-8)", n / dt_run, None))
+    out = Path(tempfile.mkdtemp(prefix="jaxthrow-bench-"))
+    try:
+
+        def write():
+            for k, (p, a) in enumerate(zip(prepared, analyses)):
+                ds = trial_dataset(p, a, config, f"trial_{k}")
+                batch.save_trial(Results([ds], config), out / f"trial_{k}")
+
+        t = time.perf_counter()
+        write()
+        first = time.perf_counter() - t
+        dt_write = median_time(write, repeats)
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    rows.append(("write (trial_dataset + Results.save)", n / dt_write, first))
+    prep_dt = n / rows[0][1]
+    rows.append(("whole, steady state (prepare + run + write)", n / (prep_dt + dt_run + dt_write), None))
+    return rows, prepared, analyses
 
 
 def bench_dynamics(prepared, analyses, repeats):
@@ -152,49 +311,75 @@ def bench_pinocchio(prepared, analyses, repeats, ia_ref):
     return frames / dt, err
 
 
+def report(label, rows, n, chunk, repeats):
+    print(f"{label}: {n} trials, chunk {chunk}, median of {repeats}")
+    print(f"{'stage':<48}{'trials/s':>10}{'ms/trial':>10}{'first call s':>14}")
+    for name, rate, first in rows:
+        f = "" if first is None else f"{first:.2f}"
+        print(f"{name:<48}{rate:>10.2f}{1e3 / rate:>10.1f}{f:>14}")
+    print()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=100)
+    ap.add_argument(
+        "--real", type=int, default=96, help="bundled real pitches, replicated to this many trials"
+    )
+    ap.add_argument("--trials", type=int, default=100, help="synthetic trials")
     ap.add_argument("--chunk", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--quick", action="store_true", help="4 trials, chunk 2, 1 repeat")
+    ap.add_argument("--no-pinocchio", action="store_true", help="skip the dynamics stage beside Pinocchio")
+    ap.add_argument("--quick", action="store_true", help="6 real and 4 synthetic trials, chunk 2, 1 repeat")
     args = ap.parse_args(argv)
     if args.quick:
-        args.trials, args.chunk, args.repeats = 4, 2, 1
+        args.real, args.trials, args.chunk, args.repeats = 6, 4, 2, 1
 
     import jax
 
     from jaxthrow.config import Config
 
-    config = Config(**CONFIG)
-    trials = make_trials(args.trials)
-    pipe, prepared, analyses = bench_pipeline(trials, config, args.chunk, args.repeats)
-    dyn, frames, _ = bench_dynamics(prepared, analyses, args.repeats)
-    pin_fps, pin_err = bench_pinocchio(
-        prepared, analyses, args.repeats, [a.induced_acceleration for a in analyses]
+    threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    print(
+        f"float64, jax {jax.__version__}, {threads} cores; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; "
+        f"601 frames per trial (2000 Hz, -250 .. +50 ms)\n"
     )
-
-    n, c = args.trials, min(args.chunk, args.trials)
-    T = frames // n
-    print(f"pipeline, {n} synthetic trials (360 Hz, 1 mm noise) -> {T} frames each at {config.rate_hz:g} Hz, "
-          f"chunk {c}, float64, jax {jax.__version__}, {os.cpu_count()} cores; median of {args.repeats}")  # fmt: skip
-    print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}\n")
-    print(f"{'stage':<44}{'trials/s':>10}{'s/trial':>10}{'first call s':>14}{'later call s':>14}")
-    print(f"{'prepare (stages 1-5, NumPy + jitted filter)':<44}{n / pipe['prepare_s']:>10.2f}"
-          f"{pipe['prepare_s'] / n:>10.3f}{pipe['prepare_first_s']:>14.2f}{pipe['prepare_s'] / n:>14.3f}")  # fmt: skip
-    print(f"{f'run_prepared (stages 6-8, chunks of {c})':<44}{n / pipe['run_s']:>10.2f}{pipe['run_s'] / n:>10.3f}"
-          f"{pipe['run_first_s']:>14.2f}{pipe['run_chunk_s']:>14.2f}")  # fmt: skip
-    total = pipe["prepare_s"] + pipe["run_s"]
-    print(f"{'whole pipeline (after compilation)':<44}{n / total:>10.2f}{total / n:>10.3f}")
-    print(f"  run_prepared compile ~ {pipe['run_first_s'] - pipe['run_chunk_s']:.1f} s (first call of a chunk "
-          f"minus a later one); prepare's first call {pipe['prepare_first_s']:.2f} s vs "
-          f"{pipe['prepare_s'] / n:.3f} s later\n")  # fmt: skip
-    print(f"dynamics stage, {frames:,} frames (one call per trial, {T} frames each)")
-    print(f"{'work':<44}{'frames/s':>12}{'compile s':>11}   ratio to Pinocchio (ID + IAA, Python loop)")
-    for name, (fps, tc) in dyn.items():
-        print(f"{'jaxthrow ' + name:<44}{fps:>12,.0f}{tc:>11.2f}   {fps / pin_fps:6.2f}x")
-    print(f"{'Pinocchio ID + IAA (Python loop)':<44}{pin_fps:>12,.0f}")
-    print(f"  Pinocchio's induced accelerations vs jaxthrow's: max |diff| / (1 + max |ia|) = {pin_err:.1e}")
+    if args.real:
+        rows, _, _ = bench(real_trials(args.real), Config(), args.chunk, args.repeats, "real")
+        report(
+            "bundled real pitches (default configuration: lab markers, calibration)",
+            rows,
+            args.real,
+            args.chunk,
+            args.repeats,
+        )
+    if args.trials:
+        config = Config(**CONFIG)
+        rows, prepared, analyses = bench(
+            make_trials(args.trials), config, args.chunk, args.repeats, "synthetic"
+        )
+        report(
+            "synthetic pitches (virtual markers, IK frame after frame)",
+            rows,
+            args.trials,
+            args.chunk,
+            args.repeats,
+        )
+        if not args.no_pinocchio:
+            dyn, frames, _ = bench_dynamics(prepared, analyses, args.repeats)
+            pin_fps, pin_err = bench_pinocchio(
+                prepared, analyses, args.repeats, [a.induced_acceleration for a in analyses]
+            )
+            T = frames // args.trials
+            print(f"dynamics stage, {frames:,} frames (one call per trial, {T} frames each)")
+            print(
+                f"{'work':<44}{'frames/s':>12}{'compile s':>11}   ratio to Pinocchio (ID + IAA, Python loop)"
+            )
+            for name, (fps, tc) in dyn.items():
+                print(f"{'jaxthrow ' + name:<44}{fps:>12,.0f}{tc:>11.2f}   {fps / pin_fps:6.2f}x")
+            print(f"{'Pinocchio ID + IAA (Python loop)':<44}{pin_fps:>12,.0f}")
+            print(
+                f"  Pinocchio's induced accelerations vs jaxthrow's: max |diff| / (1 + max |ia|) = {pin_err:.1e}"
+            )
     return 0
 
 

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _guards
 from .kinematics import marker_positions
 from .model import Model
 
@@ -207,10 +208,10 @@ def fit_trajectory(
         raise ValueError(f"{fn}: lam has shape {lam.shape}, expected () or ({model.nq},)")
     lam = jnp.broadcast_to(lam, (model.nq,))
     dt = jnp.asarray(dt, dtype=jnp.float64)
-    X = eqx.error_if(X, jnp.isnan(X).any(), f"{fn}: X contains NaN (fill or drop gaps first)")
-    W = eqx.error_if(W, (W < 0).any() | jnp.isnan(W).any(), f"{fn}: W must be finite and >= 0")
-    lam = eqx.error_if(lam, (lam < 0).any() | jnp.isnan(lam).any(), f"{fn}: lam must be finite and >= 0")
-    dt = eqx.error_if(dt, ~(dt > 0), f"{fn}: dt must be > 0 s")
+    X = _guards.error_if(X, jnp.isnan(X).any(), f"{fn}: X contains NaN (fill or drop gaps first)")
+    W = _guards.error_if(W, (W < 0).any() | jnp.isnan(W).any(), f"{fn}: W must be finite and >= 0")
+    lam = _guards.error_if(lam, (lam < 0).any() | jnp.isnan(lam).any(), f"{fn}: lam must be finite and >= 0")
+    dt = _guards.error_if(dt, ~(dt > 0), f"{fn}: dt must be > 0 s")
     return _fit(model, X, W, q, dt, lam, order, iterations, tol)
 
 

@@ -33,8 +33,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _guards, _world
 from . import _scalar as s
-from . import _world
 from ._world import FRAMES, JointLoads, check_fext
 from .kinematics import BaseMotion, check_vector
 from .model import PRISMATIC, Model
@@ -69,8 +69,11 @@ def differentiated_as(slow):
             g = jax.custom_jvp(fast_call)
             g.defjvp(lambda xs, ts: (fast_call(*xs), jax.jvp(lambda *ys: call(slow, *ys), xs, ts)[1]))
             out = g(*dynamic.values())
-            if check:
+            if check == "raise":
                 out = eqx.error_if(out, _disagrees(dynamic["model"], known), _DISAGREES.format(fast.__name__))
+            elif check == "nan":  # checked once by assume_structure(known, models): NaN, not a wrong number
+                bad = _disagrees(dynamic["model"], known)
+                out = jax.tree_util.tree_map(lambda y: jnp.where(bad, jnp.nan, y), out)
             return out
 
         @functools.wraps(fast)
@@ -168,24 +171,53 @@ def _setting(var: contextvars.ContextVar, value):
         var.reset(token)
 
 
-def assume_structure(known):
+@contextlib.contextmanager
+def assume_structure(known, models=()):
     """Within, the dynamics functions traced with a traced model (for example under ``vmap`` over subjects'
     models, whose :func:`common_structure` is ``known``) fold its entries as if it were known, where it has
     the shape of ``known``; each call then checks at run time that the model's numbers agree
-    (``eqx.error_if``: an error, not a wrong result, where they do not). None assumes nothing."""
-    return _setting(_ASSUMED, known)
+    (``eqx.error_if``: an error, not a wrong result, where they do not). None assumes nothing.
+
+    ``models``: the models the functions within are called with (traced; e.g. a subject's model, and the same
+    with the ball released). Where run-time checks are collected (:func:`jaxthrow._guards.collect`, as the
+    pipeline's compiled stages do, so that their programs hold no host callback), they are checked here, once,
+    as collected checks (flags that the host raises with the same message), and a call within on a model that
+    disagrees all the same returns NaN instead of raising. Elsewhere they are ignored and every call checks."""
+    mode = "raise"
+    if known is not None and models and _guards.collecting():
+        for m in models:
+            if _fits(m, known):
+                _guards.error_if(None, _disagrees(m, known), _DISAGREES.format("assume_structure"))
+        mode = "nan"
+    with _setting(_ASSUMED, None if known is None else (known, mode)):
+        yield
+
+
+def _contextual() -> bool:
+    """Whether a context changes how the functions here are traced (:func:`assume_structure`, or checks collected
+    by :func:`jaxthrow._guards.collect`): a jitted function that calls them must then be traced in its caller's
+    program, its own cache of traces does not know the context."""
+    return _ASSUMED.get() is not None or _guards.collecting()
+
+
+def _fits(model: Model, known) -> bool:
+    """Whether ``model``'s numbers (:func:`_numbers`) have the shape of the structure ``known``."""
+    sizes = {k: int(np.prod(v.shape)) for k, v in jax.eval_shape(_numbers, model).items()}
+    return sizes == {k: len(c) for k, c in known}
 
 
 def _structure_for(model: Model):
-    """The structure a function is traced with, and whether it must be checked (assumed, not known)."""
+    """The structure a function is traced with, and how it is checked: ``None`` (known, or nothing assumed),
+    ``"raise"`` (assumed: ``eqx.error_if`` at every call) or ``"nan"`` (assumed, the models checked once by
+    :func:`assume_structure`)."""
     known = structure(model)
     assumed = _ASSUMED.get()
     if known is not None or assumed is None:
-        return known, False
-    sizes = {k: int(np.prod(v.shape)) for k, v in jax.eval_shape(_numbers, model).items()}
-    if sizes != {k: len(c) for k, c in assumed}:
-        return None, False
-    return assumed, True
+        return known, None
+    assumed, mode = assumed
+    if not _fits(model, assumed):
+        return None, None
+    return assumed, mode
 
 
 def _disagrees(model: Model, known) -> jax.Array:

@@ -36,12 +36,11 @@ at run time with ``eqx.error_if``).
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from . import _guards, _world
 from . import _scalar as sc
-from . import _world
 from . import spatial as sp
 from .dynamics import (
     _bias,
@@ -198,7 +197,7 @@ def _check_offsets(model: Model, bodies, x):
     if not after_first:
         return x
     off = jnp.abs(model.joint_position[np.array(after_first)]).max()
-    return eqx.error_if(
+    return _guards.error_if(
         x,
         off > 0.0,
         "velocity_components: a DOF after the first revolute DOF of an anatomical joint has a nonzero "

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _guards
 from .kinematics import marker_positions
 from .model import Model
 
@@ -249,6 +250,19 @@ def inverse_kinematics(
     q0 = jnp.asarray(q0, dtype=jnp.float64)
     if q0.shape not in ((model.nq,), (T, model.nq)):
         raise ValueError(f"{fn}: q0 has shape {q0.shape}, expected ({model.nq},) or ({T}, {model.nq})")
-    X = eqx.error_if(X, jnp.isnan(X).any(), f"{fn}: markers contain NaN (fill or drop gaps first)")
-    W = eqx.error_if(W, (W < 0).any() | jnp.isnan(W).any(), f"{fn}: weights must be finite and >= 0")
+    (x_bad, x_msg), (w_bad, w_msg) = input_checks(X, W)
+    X = _guards.error_if(X, x_bad, x_msg)
+    W = _guards.error_if(W, w_bad, w_msg)
     return _fit(model, X, W, q0, iterations, tol)
+
+
+def input_checks(markers, weights):
+    """The run-time checks of :func:`inverse_kinematics`'s values, ``(failed, message)`` pairs, for ``markers
+    (T, n_markers, 3)`` and ``weights`` (JAX or NumPy arrays): raised in its program (:mod:`jaxthrow._guards`),
+    and by :func:`jaxthrow.pipeline.run_prepared` on each trial's NumPy inputs before its compiled call."""
+    fn = "inverse_kinematics"
+    xp = np if isinstance(markers, np.ndarray) and isinstance(weights, np.ndarray) else jnp  # NumPy: no program
+    return (
+        (xp.isnan(markers).any(), f"{fn}: markers contain NaN (fill or drop gaps first)"),
+        ((weights < 0).any() | xp.isnan(weights).any(), f"{fn}: weights must be finite and >= 0"),
+    )

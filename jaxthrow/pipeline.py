@@ -34,6 +34,7 @@ Stages 2-8 are pure JAX; :func:`analyze_many` vmaps 4-8 over trials (the subject
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import os
 from collections.abc import Callable, Sequence
@@ -45,11 +46,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _trajectory, calibration, checks, gaps, isb, metadata
+from . import _cache, _guards, _trajectory, calibration, checks, gaps, isb, metadata
 from .config import Config
 from .dynamics import assume_structure, common_structure, joint_loads, rnea
 from .iaa import induced_and_component_accelerations
-from .ik import initial_poses, inverse_kinematics
+from .ik import initial_poses, input_checks, inverse_kinematics
 from .io.c3d import Trial
 from .kinematics import BaseMotion, forward_kinematics, marker_positions
 from .mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
@@ -105,22 +106,71 @@ def margin_frames(config: Config) -> int:
 
 
 @eqx.filter_jit
-def _filter(X, cutoff: float | None, fs: float, fc_grid: tuple, order: int):
+def _filtered(X, cutoff: float | None, fs: float, fc_grid: tuple, order: int):
     """``X (N, 7, 3)`` low-passed per marker at ``cutoff`` Hz, or (``None``) at each marker's residual-analysis
-    cutoff; returns the markers and the cutoffs ``(7,)``."""
-    if cutoff is None:
-        fc = jax.vmap(lambda x: residual_cutoff(x, fs, np.asarray(fc_grid), order).cutoff, in_axes=1)(X)
-    else:
-        fc = jnp.full(X.shape[1], cutoff)
-    Xf = jax.vmap(lambda x, f: filtfilt(x, f, fs, order), in_axes=(1, 0), out_axes=1)(X, fc)
+    cutoff; returns the markers, the cutoffs ``(7,)`` and the run-time checks (:class:`jaxthrow._guards.Flags`:
+    collected, not raised in the program, so that JAX's persistent cache stores it)."""
+    with _guards.collect() as flags:
+        if cutoff is None:
+            fc = jax.vmap(lambda x: residual_cutoff(x, fs, np.asarray(fc_grid), order).cutoff, in_axes=1)(X)
+        else:
+            fc = jnp.full(X.shape[1], cutoff)
+        Xf = jax.vmap(lambda x, f: filtfilt(x, f, fs, order), in_axes=(1, 0), out_axes=1)(X, fc)
+        return (Xf, fc), flags()
+
+
+def _filter(X, cutoff: float | None, fs: float, fc_grid: tuple, order: int, where: str | None = None):
+    """:func:`_filtered`'s markers and cutoffs (its program kept, :func:`_kept`), its checks raised
+    (``ValueError`` naming ``where``)."""
+    key = (cutoff, fs, fc_grid, order)
+    (Xf, fc), flags = _kept("filter", lambda X: _filtered(X, cutoff, fs, fc_grid, order), (X,), key)
+    flags.raise_any(where)
     return Xf, fc
 
 
 @jax.jit
-def _resample(t, X, t_new):
-    """Spline of ``X (N, ...)`` at times ``t (N,)``, evaluated at ``t_new``, with its first derivative."""
-    s = spline_fit(t, X)
-    return spline_eval(s, t_new), spline_eval(s, t_new, 1)
+def _resampled(t, X, t_new):
+    """Spline of ``X (N, ...)`` at times ``t (N,)``, evaluated at ``t_new``, with its first derivative, and the
+    run-time checks (:class:`jaxthrow._guards.Flags`)."""
+    with _guards.collect() as flags:
+        s = spline_fit(t, X)
+        return (spline_eval(s, t_new), spline_eval(s, t_new, 1)), flags()
+
+
+def _resample(t, X, t_new, where: str | None = None):
+    """:func:`_resampled`'s value and derivative (its program kept, :func:`_kept`), its checks raised
+    (``ValueError`` naming ``where``)."""
+    (y, yd), flags = _kept("resample", _resampled, (t, X, t_new))
+    flags.raise_any(where)
+    return y, yd
+
+
+def _kept(name: str, fn, args: tuple, key=()) -> tuple[tuple, _guards.Flags]:
+    """``fn(*args)``, a function of arrays (pytrees) that returns ``(outs, flags)`` (``outs`` a tuple of arrays,
+    ``flags`` its :class:`jaxthrow._guards.Flags`), with its program traced once and kept, serialized, in the
+    compilation cache's folder (:func:`jaxthrow._cache.exported`; ``key``: what else changes the program, e.g.
+    static arguments), so that a later process neither traces nor compiles it."""
+    leaves, tree = jax.tree.flatten(args)
+    leaves = [x if isinstance(x, jax.Array) else np.asarray(x) for x in leaves]
+
+    def flat(*leaves):
+        outs, flags = fn(*jax.tree.unflatten(tree, leaves))
+        return tuple(outs) + flags.bad + flags.index, (len(outs), flags.messages)
+
+    out, (n, messages) = _cache.exported(name, flat, leaves, (key, str(tree)))(*leaves)
+    k = len(messages)
+    return tuple(out[:n]), _guards.Flags(tuple(out[n : n + k]), tuple(out[n + k :]), tuple(map(tuple, messages)))
+
+
+@functools.partial(jax.jit, static_argnames="fs")
+def _driveline(markers: dict, fs: float, release):
+    """Driveline's three arm metrics (:func:`jaxthrow.isb.driveline_metrics`) of the lab markers ``markers`` (name
+    -> ``(T, 3)``), compiled in one program rather than run op by op, and its run-time checks (``Flags``)."""
+    with _guards.collect() as flags:
+        return tuple(isb.driveline_metrics(isb.driveline_angles(markers, fs), fs, release)), flags()
+
+
+_estimate_offsets = eqx.filter_jit(calibration.estimate_offsets)  # one program, not op by op
 
 
 def _lab_markers(config: Config, mp: MarkerMapping, where: str) -> bool:
@@ -161,7 +211,7 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     if config.cutoff_hz != "residual" and not config.cutoff_hz < fs / 2:
         raise ValueError(f"{where}: filter.cutoff_hz = {config.cutoff_hz} Hz, not below Nyquist {fs / 2:g} Hz")
     cutoff = None if config.cutoff_hz == "residual" else float(config.cutoff_hz)
-    Xf, fc = _filter(X, cutoff, fs, grid, config.order)
+    Xf, fc = _filter(X, cutoff, fs, grid, config.order, where)
     Xf, fc = np.asarray(Xf), np.asarray(fc)
 
     t = trial.time
@@ -173,7 +223,7 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
         if config.marker not in HIRASHIMA_MARKERS:
             raise ValueError(f"release.marker = {config.marker!r}, expected one of {', '.join(HIRASHIMA_MARKERS)}")
         fine = np.arange(0.0, t[-1], 1.0 / config.rate_hz)
-        _, v = _resample(t, Xf[:, names.index(config.marker)], fine)
+        _, v = _resample(t, Xf[:, names.index(config.marker)], fine, where)
         k = int(np.argmax(np.linalg.norm(np.asarray(v), axis=1)))
         release = float(fine[k] + config.offset_s)
     grid = release + grid_times(config)
@@ -186,7 +236,7 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
             f"release at {release:.3f} s{extra} needs {padded[0]:.3f} .. {padded[-1]:.3f} s; the trial spans "
             f"{t[0]:.3f} .. {t[-1]:.3f} s"
         )
-    Xw = np.asarray(_resample(t, Xf, grid)[0])
+    Xw = np.asarray(_resample(t, Xf, grid, where)[0])
     virtual = dict(zip(HIRASHIMA_MARKERS, np.moveaxis(Xw[:, :7], 1, 0)))
     model = hirashima2008_from_markers(
         virtual, mass, bsip=config.bsip, sex=config.sex, ball_mass=config.ball_mass_kg
@@ -202,14 +252,16 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     else:
         q0, weights = q0[0], np.ones(7)
     if config.domain == "angles":  # the IK fits the unfiltered markers; _core filters q
-        Xw, fc = np.asarray(_resample(t, X, grid)[0]), np.full(len(names), np.nan)
+        Xw, fc = np.asarray(_resample(t, X, grid, where)[0]), np.full(len(names), np.nan)
     elif pad:  # the IK fits the unfiltered markers, smoothed at the cutoffs fc, and the margins beyond the window
-        Xw = np.asarray(_resample(t, X, padded)[0])
+        Xw = np.asarray(_resample(t, X, padded, where)[0])
         q0 = np.pad(q0, ((pad, pad), (0, 0)) if q0.ndim == 2 else ((0, 0),), mode="edge")
     driveline = None
     if set(isb.MARKERS) <= set(vm.lab):
-        angles = isb.driveline_angles({n: vm.lab[n] for n in isb.MARKERS}, fs)
-        driveline = isb.DrivelineMetrics(*(float(x) for x in isb.driveline_metrics(angles, fs, release)))
+        markers = {n: vm.lab[n] for n in isb.MARKERS}
+        metrics, flags = _kept("driveline", lambda m, r: _driveline(m, fs, r), (markers, release), fs)
+        flags.raise_any(where)
+        driveline = isb.DrivelineMetrics(*(float(x) for x in metrics))
     return Prepared(trial, Xw, model, fc, release + first / fs, vm.handedness, float(mass), q0, weights, cal,
                     driveline, filled, pad)  # fmt: skip
 
@@ -271,7 +323,7 @@ def calibrate_subject(
     names = tuple(model.marker_names) + tuple(lab_name(m.name) for m in lab)
     guess = model.with_markers([Point(n, m.body) for n, m in zip(names[7:], lab)])
     ef = np.sin(q_init[:, model.dof_index("elbow_EF")]) ** 2
-    offset = np.array(calibration.estimate_offsets(guess, X, q_init, ef + 1e-6))
+    offset = np.array(_estimate_offsets(guess, X, q_init, ef + 1e-6))
     sd = np.full(offset.shape, 1e-3 * config.offset_sd_mm)
     for k, m in enumerate(lab):
         given = np.array([v is not None for v in m.offset])
@@ -285,8 +337,14 @@ def calibrate_subject(
         1e-3 * config.marker_sd_mm, 1e-3 * config.length_sd_mm, np.deg2rad(config.angle_sd_deg),
         sd,
     )  # fmt: skip
-    cal = calibration.calibrate(guess, X[idx], weights, q_init[idx], prior, config.calibration_iterations)
-    cal = jax.tree.map(np.asarray, cal)
+    n = config.calibration_iterations
+
+    def fit(*args):  # the calibration's leaves, its program kept (_kept); no run-time checks
+        return tuple(jax.tree.leaves(calibration.calibrate(*args, n))), _guards.Flags((), (), ())
+
+    leaves, _ = _kept("calibrate", fit, (guess, X[idx], weights, q_init[idx], prior), n)
+    template = calibration.Calibration(guess, *[0.0] * (len(calibration.Calibration._fields) - 1))
+    cal = jax.tree.unflatten(jax.tree.structure(template), [np.asarray(x) for x in leaves])
     if not cal.converged:
         worst = int(np.argmax(cal.rms_mm * (weights > 0)))
         raise ValueError(
@@ -315,7 +373,7 @@ def calibrate_subject(
     theta = np.array(calibration.parameters(fresh))
     theta[: calibration.N_SUBJECT] = np.asarray(calibration.parameters(cal.model))[: calibration.N_SUBJECT]
     fitted = calibration.with_parameters(fresh, jnp.asarray(theta))
-    q0 = np.asarray(_resample(t[idx], cal.q, t)[0])
+    q0 = np.asarray(_resample(t[idx], cal.q, t, where)[0])
     return fitted, q0, cal
 
 
@@ -465,9 +523,13 @@ def _core(model: Model, X, q0, W, fc, t0: float, rate: float, integral_start: fl
 
 def _assuming(model: Model, X, q0, W, fc, *args):
     """:func:`_core`, its dynamics folded by the subjects' common structure (the last of ``args``,
-    :func:`jaxthrow.dynamics.common_structure`): the models are traced (vmapped), their numbers not known."""
-    with assume_structure(args[-1]):
-        return _core(model, X, q0, W, fc, *args[:-1])
+    :func:`jaxthrow.dynamics.common_structure`): the models are traced (vmapped), their numbers not known.
+    Returns the analysis and its run-time checks (:class:`jaxthrow._guards.Flags`), collected rather than raised
+    in the program, so that JAX's persistent cache stores it; among them the model's agreement with the
+    structure, checked once, with the ball and without (``assume_structure``'s ``models``)."""
+    with _guards.collect() as flags, assume_structure(args[-1], models=(model, release_ball(model))):
+        analysis = _core(model, X, q0, W, fc, *args[:-1])
+        return analysis, flags()
 
 
 _A = eqx.if_array(0)
@@ -475,7 +537,20 @@ _batch = eqx.filter_jit(eqx.filter_vmap(_assuming, in_axes=(_A,) * 5 + (None,) *
 
 
 def _stack(items):
-    return jax.tree.map(lambda *x: jnp.stack(x), *items)
+    return jax.tree.map(lambda *x: np.stack([np.asarray(a) for a in x]), *items)  # NumPy: no program per leaf
+
+
+def _run_batch(args: tuple, static: tuple, known) -> tuple[Analysis, _guards.Flags]:
+    """``_batch(*args, *static, known)``: its program traced once and kept, serialized, in the compilation cache's
+    folder (:func:`jaxthrow._cache.exported`, keyed by the package's source, the versions, ``static``, ``known``,
+    the models' pytree structure and the shapes), so that a later process neither traces nor compiles it."""
+
+    def stages(*args):
+        analysis, flags = _batch(*args, *static, known)
+        return tuple(analysis), flags
+
+    outs, flags = _kept("stages_6_8", stages, args, (static, known))
+    return Analysis(*outs), flags
 
 
 def _statics(config: Config) -> tuple:
@@ -503,10 +578,13 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
 
     def run(part: list[Prepared]) -> list[Analysis]:
         n = len(part)
+        for p in part:  # the inputs' checks at the boundary, trial by trial (the program's flags name the chunk)
+            _guards.raise_checks(input_checks(p.markers, p.weights), str(p.trial.path))
         part = part + [part[0]] * (chunk - n)
-        a = _batch(_stack([p.model for p in part]), jnp.asarray(np.stack([p.markers for p in part])),
-                   jnp.asarray(np.stack([p.q0 for p in part])), jnp.asarray(np.stack([p.weights for p in part])),
-                   jnp.asarray(np.stack([p.cutoff_hz for p in part])), *static, known)  # fmt: skip
+        args = (_stack([p.model for p in part]), np.stack([p.markers for p in part]), np.stack([p.q0 for p in part]),
+                np.stack([p.weights for p in part]), np.stack([p.cutoff_hz for p in part]))  # fmt: skip
+        a, flags = _run_batch(jax.tree.map(jnp.asarray, args), static, known)
+        flags.raise_any(", ".join(dict.fromkeys(str(p.trial.path) for p in part)))
         a = jax.tree.map(np.asarray, a)
         return [Analysis(*(x[k] for x in a)) for k in range(n)]
 

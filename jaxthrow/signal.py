@@ -21,10 +21,11 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from . import _guards
 
 DEFAULT_ORDER = 2
 DEFAULT_FC_GRID = np.arange(1.0, 30.0 + 0.25, 0.5)
@@ -47,7 +48,7 @@ def butter_lowpass(fc, fs, order: int = DEFAULT_ORDER):
     _check_order("butter_lowpass", order)
     fc = jnp.asarray(fc, dtype=float)
     fs = jnp.asarray(fs, dtype=float)
-    fc = eqx.error_if(
+    fc = _guards.error_if(
         fc,
         ~((fc > 0) & (fc < fs / 2)),
         "butter_lowpass: the cutoff fc must satisfy 0 < fc < fs / 2 (below the Nyquist frequency)",
@@ -101,7 +102,7 @@ def filtfilt(x, fc, fs, order: int = DEFAULT_ORDER, axis: int = 0):
             f"filtfilt: x has {T} samples along axis {axis}; a Butterworth filter of order {order} "
             f"pads {padlen} samples at each end and needs at least {padlen + 1} samples"
         )
-    x = eqx.error_if(x, jnp.any(jnp.isnan(x)), "filtfilt: x contains NaN")
+    x = _guards.error_if(x, jnp.any(jnp.isnan(x)), "filtfilt: x contains NaN")
     b, a = butter_lowpass(fc, fs, order)
     zi = jnp.cumsum((b[1:] - a[1:] * (jnp.sum(b) / jnp.sum(a)))[::-1])[::-1]
     zi = zi.reshape((-1,) + (1,) * (x.ndim - 1))
@@ -209,7 +210,7 @@ def spline_fit(t, y):
     if n < 4:
         raise ValueError(f"spline_fit: {n} samples; a not-a-knot cubic spline needs at least 4")
     bad = ~(jnp.diff(t) > 0)
-    t = eqx.branched_error_if(
+    t = _guards.branched_error_if(
         t,
         jnp.any(bad),
         jnp.argmax(bad),
@@ -219,7 +220,7 @@ def spline_fit(t, y):
             for i in range(n - 1)
         ],
     )
-    y = eqx.error_if(y, jnp.any(jnp.isnan(y)), "spline_fit: y contains NaN")
+    y = _guards.error_if(y, jnp.any(jnp.isnan(y)), "spline_fit: y contains NaN")
     Y = y.reshape(n, -1)
     h = jnp.diff(t)
     m = jnp.diff(Y, axis=0) / h[:, None]
@@ -251,7 +252,7 @@ def spline_eval(spline: Spline, t_new, derivative: int = 0):
         raise ValueError(f"spline_eval: derivative must be 0, 1 or 2, got {derivative!r}")
     t, c = spline
     t_new = jnp.asarray(t_new, dtype=float)
-    t_new = eqx.error_if(t_new, jnp.any(jnp.isnan(t_new)), "spline_eval: t_new contains NaN")
+    t_new = _guards.error_if(t_new, jnp.any(jnp.isnan(t_new)), "spline_eval: t_new contains NaN")
     i = jnp.clip(jnp.searchsorted(t, t_new, side="right") - 1, 0, t.shape[0] - 2)
     h = (t_new - t[i]).reshape(t_new.shape + (1,) * (c.ndim - 2))
     c0, c1, c2, c3 = c[:, i]

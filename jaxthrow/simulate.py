@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .dynamics import forward_dynamics
+from .dynamics import _contextual, forward_dynamics
 from .kinematics import check_vector, marker_positions
 from .model import Model
 from .signal import spline_eval, spline_fit
@@ -72,8 +72,7 @@ def _window(fn, t, t_start, t_end, dt, min_samples):
     return round(n), i0, i1
 
 
-@eqx.filter_jit
-def _integrate(model: Model, ts, tau, q0, qd0, t_start, dt, n_steps: int, interpolation: str):
+def _integrated(model: Model, ts, tau, q0, qd0, t_start, dt, n_steps: int, interpolation: str):
     times = t_start + 0.5 * dt * jnp.arange(2 * n_steps + 1)  # steps and half steps, (2 n_steps + 1,)
     if interpolation == "spline":
         tau_t = spline_eval(spline_fit(ts, tau), times)
@@ -108,6 +107,9 @@ def _integrate(model: Model, ts, tau, q0, qd0, t_start, dt, n_steps: int, interp
         qdd=jnp.concatenate([qdd, qddn[None]]),
         tau=tau_t[::2],
     )
+
+
+_integrate = eqx.filter_jit(_integrated)
 
 
 def resimulate(
@@ -155,7 +157,10 @@ def resimulate(
     qd0 = check_vector(fn, "qd0", jnp.asarray(qd0, dtype=float), nq)
     ts = jnp.asarray(np.asarray(t, dtype=np.float64)[i0 : i1 + 1])
     t_start, dt = jnp.asarray(t_start), jnp.asarray(dt)  # traced: only a new n_steps recompiles
-    return _integrate(model, ts, tau[i0 : i1 + 1], q0, qd0, t_start, dt, n_steps, interpolation)
+    # Within an assumed structure or collected checks (jaxthrow.dynamics._contextual), traced in the caller's
+    # program: the jit's cache of traces does not know the context.
+    integrate = _integrated if _contextual() else _integrate
+    return integrate(model, ts, tau[i0 : i1 + 1], q0, qd0, t_start, dt, n_steps, interpolation)
 
 
 def marker_errors_mm(model: Model, q_sim, q_ref):
