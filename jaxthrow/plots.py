@@ -283,7 +283,9 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
     fv, prefix_v = _power(velocity)
     ax_v.plot(t, fv * velocity, **_MEASURED)
     ax_v.set_title(f"(a) {kind}velocity", loc="left")
-    ax_v.set_ylabel(f"velocity ({prefix_v}{u_v})\n{sign_label(dof)}")
+    sign = sign_label(dof)
+    sign = sign.replace(", ", ",\n") if len(sign) > 24 else sign  # long ones on two lines: no overlap in the column
+    ax_v.set_ylabel(f"velocity ({prefix_v}{u_v})\n{sign}")
     _decorate_time(ax_v, ds)
     _mark_release(ax_v)
 
@@ -296,7 +298,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
         color, ls = SOURCE_STYLES.get(s, ("0.4", "-"))
         ax_a.plot(t, f * y, color=color, ls=ls, lw=1.4, label=source_label(s))
     ax_a.set_title(f"(b) {kind}acceleration and its major contributors", loc="left")
-    ax_a.set_ylabel(f"acceleration ({prefix}{u_a})\n{sign_label(dof)}")
+    ax_a.set_ylabel(f"acceleration ({prefix}{u_a})\n{sign}")
     _decorate_time(ax_a, ds, window)
     ax_a.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), **_LEGEND)
 
@@ -304,7 +306,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
     ff, prefix_f = _power(force)
     ax_f.plot(t, ff * force, **_MEASURED)
     ax_f.set_title(f"(c) {'force' if is_translation(dof) else 'torque'}", loc="left")
-    ax_f.set_ylabel(f"{'force' if is_translation(dof) else 'torque'} ({prefix_f}{u_f})\n{sign_label(dof)}")
+    ax_f.set_ylabel(f"{'force' if is_translation(dof) else 'torque'} ({prefix_f}{u_f})\n{sign}")
     ax_f.set_xlabel("time from ball release (ms)")
     _decorate_time(ax_f, ds)
     for ax in (ax_v, ax_a):
@@ -317,7 +319,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
         contribution,
         [source_label(s) for s in sources],
         colors,
-        f"integrated acceleration ({u_v})\n{sign_label(dof)}\nnet {np.nansum(contribution):+.4g} = change in velocity",
+        f"integrated acceleration ({u_v})\n{sign}\nnet {np.nansum(contribution):+.4g} = change in velocity",
         highlight=dof,
     )
     ax_d.set_title(f"(d) contributions, {1e3 * window[0]:.0f} to {1e3 * window[1]:.0f} ms", loc="left")
@@ -449,7 +451,7 @@ def fig_residuals(ds: xr.Dataset) -> Figure:
         warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(values, axis=0)
         peak = np.nanmax(values, axis=0)
-    colors = mpl.colormaps["tab10"](np.arange(len(markers)) % 10)
+    colors = mpl.colormaps["tab10" if len(markers) <= 10 else "tab20"](np.arange(len(markers)) % 20)  # no repeats
     fig = Figure(figsize=(10, 3.6), layout="constrained")
     ax_m, ax_t = fig.subplots(1, 2, width_ratios=(1, 2.2))
     x = np.arange(len(markers))

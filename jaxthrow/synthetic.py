@@ -9,13 +9,19 @@ so that every step's velocity is a Gaussian bump of peak ``a / (w sqrt(2 pi))`` 
 inverse dynamics (:func:`jaxthrow.rnea`), with the ball in the hand for ``t < 0`` and released for ``t >= 0``
 (:func:`jaxthrow.models.release_ball`). Time is 0 at ball release.
 
-The throw (seed 0, default model): trunk forward ~1.2 m/s at release; trunk rotation (``trunk_LR``) peaks
-first, ~1100 deg/s at -55 ms; maximum external rotation ~170 deg (``shoulder_IE`` ~ -170 deg) at -33 ms;
-shoulder internal rotation ~6000 deg/s at -3 ms and elbow extension ~2400 deg/s at -8 ms; wrist flexion
-peaks last, ~2200 deg/s at +3 ms; the hand (MP) at ~32 m/s at release. ``|shoulder_ED| < 30 deg`` and
-``|trunk_LM| < 40 deg`` throughout, away from the model's gimbal locks (+-90 deg). Not realistic: the hand's
-speed peaks (~43 m/s) 8 ms before release and falls fast after it, so the torques from -10 to +10 ms are
-several times those measured in pitchers (kN·m at the trunk and shoulder); they are exact for this motion.
+The throw (``profile="fastball"``, seed 0, default model): trunk forward ~1.6 m/s at release; trunk rotation
+(``trunk_LR``) peaks first, ~980 deg/s at -39 ms; maximum external rotation ~170 deg (``shoulder_IE`` ~ -170
+deg) at -22 ms; elbow extension ~2400 deg/s at -18 ms; shoulder internal rotation ~5400 deg/s at +3 ms; the
+hand (MP) at ~31 m/s (on :func:`lab_model`: ~27 m/s), its peak, at release, and ~16 m/s 20 ms later. On :func:`lab_model` (the thrower
+the demo samples), elbow varus and shoulder internal-rotation moments peak at ~107 N m (-16 ms), and every
+generalized force stays within 90 % of the range that the bundled real pitches show (default configuration,
+-250..+50 ms); the default model's elbow, a plain hinge without the lab thrower's carrying angle and tilted axes,
+carries the same motion with a varus peak of ~190 N m. ``|shoulder_ED| < 30 deg`` and
+``|trunk_LM| < 40 deg`` throughout, away from the model's gimbal locks (+-90 deg). Its steps were fitted to
+these targets by gradient on the inverse dynamics of the jittered motions of seeds 0 and 1; other seeds move
+the peaks and loads by a few per cent (not guaranteed within the real range). ``profile="narrow"``: the first
+synthetic pitch, whose narrow steps at release and hard deceleration after it gave kN m torques at the trunk
+and shoulder and a hand speed peaking 8 ms before release.
 """
 
 from __future__ import annotations
@@ -37,7 +43,23 @@ from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, hirashima2008, release_ba
 _D = np.pi / 180.0
 # Per DOF: the value long before release, and its steps (amplitude, centre s, width s). Angles in deg,
 # translations in m; centres relative to release.
-_STEPS = {
+_FASTBALL = {
+    "trunk_FB": (0.00, [(0.7412, -0.1077, 0.1191), (-0.0073, -0.0191, 0.0357)]),
+    "trunk_UD": (1.00, [(-0.0667, -0.1978, 0.0680)]),
+    "trunk_RL": (0.00, [(0.0375, -0.1495, 0.0635)]),
+    "trunk_PA": (-5.0, [(2.6, -0.0324, 0.0378), (-11.5, 0.0047, 0.0210)]),
+    "trunk_LM": (0.0, [(-8.2, -0.0387, 0.0245)]),
+    "trunk_LR": (-85.0, [(120.6, -0.0440, 0.0556), (20.5, 0.0004, 0.0597)]),
+    "shoulder_FE": (-25.0, [(28.3, -0.0295, 0.0207), (44.6, 0.0236, 0.0239), (-21.9, -0.0206, 0.0116)]),
+    "shoulder_ED": (0.0, [(32.3, -0.0750, 0.0200), (-9.4, 0.0227, 0.0197), (-19.7, 0.0187, 0.0218), (-30.2, -0.0218, 0.0251)]),
+    "shoulder_IE": (-50.0, [(-116.1, -0.0929, 0.0424), (156.9, 0.0019, 0.0109), (-21.5, 0.0249, 0.0285), (-15.0, -0.0393, 0.0297)]),
+    "elbow_EF": (80.0, [(11.6, -0.1182, 0.0247), (-80.3, -0.0184, 0.0132), (27.3, 0.0277, 0.0281), (-11.6, -0.0405, 0.0320)]),
+    "elbow_PS": (-10.0, [(94.3, 0.0139, 0.0119), (10.2, 0.0261, 0.0281), (-60.2, -0.0652, 0.0738)]),
+    "wrist_FE": (-10.0, [(-38.6, -0.0680, 0.0165), (25.5, 0.0053, 0.0112), (-10.0, 0.0252, 0.0308), (-22.4, -0.0380, 0.0258)]),
+    "wrist_UR": (0.0, [(11.1, 0.0091, 0.0170), (4.1, 0.0261, 0.0295), (55.4, -0.0302, 0.0168)]),
+}  # fmt: skip
+# The first synthetic pitch (``profile="narrow"``): narrow steps at release, the hand decelerating hard after it.
+_NARROW = {
     "trunk_FB": (0.0, [(0.52, -0.10, 0.12)]),
     "trunk_UD": (1.00, [(-0.08, -0.20, 0.06)]),
     "trunk_RL": (0.0, [(0.04, -0.15, 0.06)]),
@@ -52,6 +74,7 @@ _STEPS = {
     "wrist_FE": (-10.0, [(-25.0, -0.08, 0.03), (60.0, 0.001, 0.011)]),
     "wrist_UR": (0.0, [(10.0, 0.01, 0.015)]),
 }
+PROFILES = {"fastball": _FASTBALL, "narrow": _NARROW}
 _PRISMATIC = ("trunk_FB", "trunk_UD", "trunk_RL")
 _JITTER = (0.02, 0.001)  # seeded relative jitter of the amplitudes, absolute jitter of the centres (s)
 
@@ -134,14 +157,20 @@ def evaluate(traj: Trajectory, t):
     return jax.vmap(one)(jnp.asarray(t, dtype=jnp.float64))
 
 
-def trajectory(seed: int = 0) -> Trajectory:
-    """The fastball's coefficients; ``seed`` jitters amplitudes by ~2 % and centres by ~1 ms (seed 0 too)."""
-    K = max(len(s) for _, s in _STEPS.values())
+def trajectory(seed: int = 0, profile: str = "fastball") -> Trajectory:
+    """The pitch's coefficients; ``seed`` jitters amplitudes by ~2 % and centres by ~1 ms (seed 0 too).
+    ``profile``: a key of :data:`PROFILES`, ``"fastball"`` (the module docstring) or ``"narrow"`` (the first
+    synthetic pitch, kept for results computed on it)."""
+    if profile not in PROFILES:
+        known = ", ".join(map(repr, PROFILES))
+        raise ValueError(f"trajectory: profile = {profile!r}, expected one of {known}")
+    table = PROFILES[profile]
+    K = max(len(s) for _, s in table.values())
     q0, c = np.zeros(len(HIRASHIMA_DOFS)), np.zeros((len(HIRASHIMA_DOFS), K, 3))
     c[:, :, 2] = 1.0
     for i, name in enumerate(HIRASHIMA_DOFS):
         scale = 1.0 if name in _PRISMATIC else _D
-        start, steps = _STEPS[name]
+        start, steps = table[name]
         q0[i] = start * scale
         for k, (a, ck, wk) in enumerate(steps):
             c[i, k] = (a * scale, ck, wk)
@@ -188,11 +217,12 @@ def synthetic_pitch(
     release_time: float = 0.4,
     rate: float = 2000.0,
     seed: int = 0,
+    profile: str = "fastball",
 ) -> SyntheticPitch:
     """A right-handed fastball (see the module docstring) for the 13-DOF ``model`` (default
     :func:`jaxthrow.models.hirashima2008`, which must carry a ``ball`` segment), sampled at ``rate`` Hz for
     ``duration`` s, ball release ``release_time`` s after the first sample: ``t = -release_time + k / rate``,
-    ``k = 0 .. round(duration rate)``."""
+    ``k = 0 .. round(duration rate)``. ``seed``, ``profile``: see :func:`trajectory`."""
     model = hirashima2008() if model is None else model
     if tuple(model.dof_names) != HIRASHIMA_DOFS:
         raise ValueError(
@@ -207,7 +237,7 @@ def synthetic_pitch(
             f"synthetic_pitch: release_time = {release_time} s, expected 0 < release_time < duration "
             f"= {duration} s"
         )
-    traj = trajectory(seed)
+    traj = trajectory(seed, profile)
     t = -release_time + jnp.arange(round(duration * rate) + 1) / rate
     q, qd, qdd = evaluate(traj, t)
     tau = _inverse_dynamics(model, t, q, qd, qdd)

@@ -1,4 +1,4 @@
-"""The synthetic fastball: realistic peaks and sequence, exact derivatives and torques, sampled markers."""
+"""The synthetic fastball: realistic peaks, sequence and loads, exact derivatives and torques, sampled markers."""
 
 import jax
 import numpy as np
@@ -7,6 +7,15 @@ import pytest
 import jaxthrow as jt
 from jaxthrow import synthetic
 from jaxthrow.io.c3d import Gap
+
+# The generalized forces of the three bundled real pitches (jt.analyze_many on jaxthrow/data/driveline/*.c3d,
+# default configuration, -250..+50 ms): the lowest and the highest of the three, per DOF (N, N m).
+REAL_TAU = {
+    "trunk_FB": (-2965, 2391), "trunk_UD": (-1544, 2184), "trunk_RL": (-1856, 2133), "trunk_PA": (-542, 233),
+    "trunk_LM": (-570, 603), "trunk_LR": (-546, 369), "shoulder_FE": (-362, 300), "shoulder_ED": (-265, 349),
+    "shoulder_IE": (-120, 142), "elbow_EF": (-62, 124), "elbow_PS": (-53, 64), "wrist_FE": (-41, 10),
+    "wrist_UR": (-21, 10),
+}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -40,15 +49,17 @@ def test_time_axis_zero_at_release(pitch):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_peaks_are_realistic(seed):
+    """Issue 18's fastball: shoulder IR 4000-7500 deg/s near release, elbow extension 2000-2800 deg/s before it,
+    maximum external rotation 160-180 deg some 30 ms before release."""
     p = synthetic.synthetic_pitch(seed=seed)
-    ir, _ = _peak(p, "shoulder_IE")
-    ext, _ = _peak(p, "elbow_EF", -1.0)
-    assert 4000 < ir < 7000
-    assert 2000 < ext < 2800
+    ir, t_ir = _peak(p, "shoulder_IE")
+    ext, t_ext = _peak(p, "elbow_EF", -1.0)
+    assert 4000 < ir < 7500 and abs(t_ir) <= 0.005
+    assert 2000 < ext < 2800 and -0.025 <= t_ext <= -0.003
     ie = np.degrees(_dof(p, "shoulder_IE", p.q))
     k = int(np.argmin(ie))
     assert 160 < -ie[k] < 180
-    assert -0.040 <= p.t[k] <= -0.030
+    assert -0.040 <= p.t[k] <= -0.020
     fb = _dof(p, "trunk_FB", p.qd)[_release(p)]
     assert 1.0 < fb < 2.0
     assert np.degrees(np.abs(_dof(p, "shoulder_ED", p.q))).max() < 30
@@ -62,8 +73,36 @@ def test_proximal_to_distal_sequence(seed):
     _, t_ir = _peak(p, "shoulder_IE")
     _, t_ext = _peak(p, "elbow_EF", -1.0)
     _, t_wrist = _peak(p, "wrist_FE")
-    assert t_trunk < t_ir <= 0.0
-    assert t_trunk < t_ext < t_wrist
+    assert t_trunk < t_ext < t_ir and t_ext < t_wrist
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_loads_are_realistic(seed):
+    """On the lab thrower (:func:`synthetic.lab_model`, the demo's), elbow varus and shoulder IR moment peaks of
+    80-150 N m, and every generalized force, over the whole pitch, within the range of the bundled real pitches
+    (REAL_TAU)."""
+    p = synthetic.synthetic_pitch(synthetic.lab_model(), seed=seed)
+    moments = jax.jit(
+        jax.vmap(lambda s, *a: jt.clinical_moments(jt.models.release_ball(p.model, s >= 0), *a))
+    )
+    m = np.asarray(moments(p.t, p.q, p.qd, p.qdd))
+    assert 80 < m[:, 0].max() < 150 and 80 < m[:, 1].max() < 150, m.max(0)
+    tau = np.asarray(p.tau)
+    for name, (lo, hi) in REAL_TAU.items():
+        x = _dof(p, name, tau)
+        assert lo < x.min() and x.max() < hi, (name, x.min(), x.max())
+
+
+def test_narrow_profile_is_the_first_pitch():
+    """``profile="narrow"``, the first synthetic pitch, unchanged: its steep release steps and kN m loads."""
+    p = synthetic.synthetic_pitch(profile="narrow")
+    ir, t_ir = _peak(p, "shoulder_IE")
+    ext, t_ext = _peak(p, "elbow_EF", -1.0)
+    assert ir == pytest.approx(6037, abs=1) and t_ir == pytest.approx(-0.003)
+    assert ext == pytest.approx(2418, abs=1) and t_ext == pytest.approx(-0.0075)
+    assert np.abs(np.asarray(p.tau)).max() > 1000
+    with pytest.raises(ValueError, match="profile = 'steep', expected one of 'fastball', 'narrow'"):
+        synthetic.synthetic_pitch(profile="steep")
 
 
 def test_hand_speed_at_release(pitch):
@@ -76,8 +115,13 @@ def test_hand_speed_at_release(pitch):
         pitch.q[k], pitch.qd[k]
     )
     np.testing.assert_allclose(v, ad, rtol=1e-10, atol=1e-10)
-    assert 28.0 < np.linalg.norm(v) < 33.0
+    assert 29.0 < np.linalg.norm(v) < 34.0  # default model (lab_model: ~27 m/s)
     assert v[0] > 10.0  # toward the target
+    # the hand's speed peaks at release (default model: 0.5 ms before, 0.07 % above) or just after it
+    speed = np.linalg.norm(
+        np.gradient(np.asarray(synthetic._markers(m, pitch.q))[:, mp], pitch.t, axis=0), axis=1
+    )
+    assert -0.001 <= pitch.t[np.argmax(speed)] <= 0.005
 
 
 def test_derivatives_are_exact(pitch):

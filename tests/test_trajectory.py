@@ -65,7 +65,8 @@ def test_whittaker_gain_is_one_half_at_cutoff(order):
 
 @pytest.fixture(scope="module")
 def pitch():
-    return jt.synthetic.synthetic_pitch()
+    # the first synthetic pitch (its fast release steps test the prior hardest; the figures below are its own)
+    return jt.synthetic.synthetic_pitch(profile="narrow")
 
 
 @pytest.fixture(scope="module")
