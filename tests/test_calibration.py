@@ -65,6 +65,13 @@ def _errors(truth, results):
     return {k: (row[k] - v if k.endswith("_deg") else 100 * (row[k] / v - 1)) for k, v in ref.items()}
 
 
+def _assert_issue_bars(truth, results):
+    """Issue 14's ground-truth bars: peak speeds and moments within 5 %, max ER within 3 deg."""
+    e = _errors(truth, results)
+    for k, v in e.items():
+        assert abs(v) <= (3.0 if k.endswith("_deg") else 5.0), e
+
+
 def _offset_errors_mm(truth, ds):
     """Each lab marker's calibrated offset against the truth (mm), and the shoulder centre's. The trunk's
     (and the shoulder centre, in the trunk frame) are compared after the rigid motion that best aligns the
@@ -134,17 +141,13 @@ def test_exact_markers_offsets_issue_bar(truth, exact):
 @pytest.mark.xfail(strict=True, reason="not reached on exact markers: varus and IR moment peaks -11.6 and -12.0 % "
                    "(the speeds within 1.1 %, max ER 1.1 deg)")
 def test_exact_markers_issue_bars(truth, exact):
-    e = _errors(truth, exact[1])
-    for k, v in e.items():
-        assert abs(v) <= (3.0 if k.endswith("_deg") else 5.0), e
+    _assert_issue_bars(truth, exact[1])
 
 
 @pytest.mark.xfail(strict=True, reason="not reached with 1 mm noise and 2 mm skin motion (40 Hz low-pass, per-frame "
                    "IK): varus and IR moment peaks -15.0 and -14.9 % (the speeds within 3.7 %)")
 def test_noisy_markers_issue_bars(truth, noisy):
-    e = _errors(truth, noisy[1])
-    for k, v in e.items():
-        assert abs(v) <= (3.0 if k.endswith("_deg") else 5.0), e
+    _assert_issue_bars(truth, noisy[1])
 
 
 @pytest.fixture(scope="module")
@@ -169,11 +172,9 @@ def test_trajectory_ik_on_noisy_markers(truth, noisy, noisy_trajectory):
 
 
 @pytest.mark.xfail(strict=True, reason="not reached by ik.method = 'trajectory' with 1 mm noise and 2 mm skin "
-                   "motion: shoulder IR velocity -11.9 %, elbow extension -5.1 % (the moments within 4.7 %)")
+                   "motion: shoulder IR velocity -5.6 %, varus moment +8.0 % (IR moment +3.5 %)")
 def test_trajectory_ik_issue_bars(truth, noisy_trajectory):
-    e = _errors(truth, noisy_trajectory[1])
-    for k, v in e.items():
-        assert abs(v) <= (3.0 if k.endswith("_deg") else 5.0), e
+    _assert_issue_bars(truth, noisy_trajectory[1])
 
 
 def test_calibrate_recovers_parameters_from_a_perturbed_guess(truth):
