@@ -91,6 +91,7 @@ __all__ = [
     "inverse_kinematics",
     "joint_loads",
     "marker_positions",
+    "mass_matrix_solve",
     "models",
     "point_jacobian",
     "read_c3d",

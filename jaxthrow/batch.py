@@ -130,7 +130,9 @@ def run(files: Sequence[Path], out: str | os.PathLike, config: Config, read: Cal
         for ds in r.datasets:
             save_trial(Results([ds], config), trial_folder(out, ds.attrs["source_file"]))
         offset[0] = i + len(todo[i : i + step])
-        write_summary(out, [trial_folder(out, p) for p in files if (trial_folder(out, p) / "results.nc").is_file()])
+        write_summary(
+            out, [trial_folder(out, p) for p in files if (trial_folder(out, p) / "results.nc").is_file()]
+        )
     if not todo:
         write_summary(out, [trial_folder(out, p) for p in done])
     folders = [trial_folder(out, p) for p in files if str(p) not in failures]

@@ -100,7 +100,9 @@ def with_parameters(model: Model, theta) -> Model:
     a = model.joint_axis.at[el].set(af / jnp.linalg.norm(af)).at[ps].set(ap / jnp.linalg.norm(ap))
     offsets = theta[N_SUBJECT:].reshape(-1, 3)
     return eqx.tree_at(
-        lambda m: (m.joint_position, m.joint_rotation, m.joint_axis, m.marker_offset), model, (p, R, a, offsets)
+        lambda m: (m.joint_position, m.joint_rotation, m.joint_axis, m.marker_offset),
+        model,
+        (p, R, a, offsets),
     )
 
 

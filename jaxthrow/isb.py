@@ -180,7 +180,9 @@ def release_time(hand, rate: float, lag_frames: int = 3):
     return (jnp.argmax(speed) + lag_frames) / rate
 
 
-def driveline_metrics(angles: DrivelineAngles, rate: float, release: float | None = None, window=(-0.25, 0.05)):
+def driveline_metrics(
+    angles: DrivelineAngles, rate: float, release: float | None = None, window=(-0.25, 0.05)
+):
     """Driveline's three arm metrics from ``angles``, over ``release + window`` (s) if ``release`` is given.
 
     ``release`` in s from the first frame; the default window (0.25 s before to 0.05 s after ball
@@ -189,7 +191,11 @@ def driveline_metrics(angles: DrivelineAngles, rate: float, release: float | Non
     """
     z, ex = angles.shoulder_angle_z, angles.elbow_angle_x
     t = jnp.arange(z.shape[0]) / rate
-    inside = jnp.ones(z.shape, bool) if release is None else (t >= release + window[0]) & (t <= release + window[1])
+    inside = (
+        jnp.ones(z.shape, bool)
+        if release is None
+        else (t >= release + window[0]) & (t <= release + window[1])
+    )
     dt = 1.0 / rate
     return DrivelineMetrics(
         max_shoulder_internal_rotational_velo=-jnp.min(jnp.where(inside, jnp.gradient(z, dt), jnp.inf)),

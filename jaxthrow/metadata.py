@@ -70,7 +70,9 @@ class Table:
             hits = [s for s, n in zip(self.subjects, names) if match(n)]
             if len(hits) > 1:
                 lines = ", ".join(str(s.line) for s in hits)
-                raise ValueError(f"{self.path}: lines {lines} all name the trial {p.name}; expected one row each")
+                raise ValueError(
+                    f"{self.path}: lines {lines} all name the trial {p.name}; expected one row each"
+                )
             if hits:
                 return hits[0]
         return None

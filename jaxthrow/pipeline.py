@@ -21,7 +21,9 @@ Stages (the paper's Section 2; every choice in a :class:`jaxthrow.config.Config`
    with them (its segment parameters scaled to the calibrated lengths).
 6. **IK** at every grid frame (:func:`jaxthrow.inverse_kinematics`: with lab markers, the lab markers
    weighted as the mapping says, every frame at once from the calibration's poses interpolated; with virtual
-   markers frame after frame), then ``qd``, ``qdd`` from a not-a-knot spline through ``q``.
+   markers frame after frame); with ``ik.method = "trajectory"``, those fits of the unfiltered markers are the
+   start of one fit of all frames with a smoothness prior (:func:`_trajectory_ik`, over the window and
+   ``TRAJECTORY_MARGIN_S`` either side). Then ``qd``, ``qdd`` from a not-a-knot spline through ``q``.
 7. **Dynamics** per frame, the ball in the hand before release and gone from 0 ms on: generalized forces
    (RNEA), joint loads and the clinical moments, induced accelerations (15 sources), the 15 velocity
    components and the accelerations they induce, the hand's speed.
@@ -56,7 +58,7 @@ from .kinematics import BaseMotion, forward_kinematics, marker_positions
 from .mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
 from .model import Model, Point
 from .models import HIRASHIMA_MARKERS, hirashima2008, hirashima2008_from_markers, release_ball
-from .results import Results, trial_dataset
+from .results import Results, trial_dataset, trial_name
 from .signal import filtfilt, residual_cutoff, spline_eval, spline_fit
 from .simulate import marker_errors_mm, resimulate
 
@@ -603,10 +605,6 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
     return out
 
 
-def _name(trial: Trial) -> str:
-    return trial.metadata.get("trial") or trial.metadata.get("session_pitch") or trial.path.stem
-
-
 def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int = 8,
                  progress: Callable[[str, int, int], None] | None = None, **run) -> Results:  # fmt: skip
     """Analyse many trials (see :func:`analyze`): stages 1-5 per trial, 6-8 vmapped ``chunk`` trials at a time.
@@ -619,7 +617,7 @@ def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int 
     for i, trial in enumerate(trials):
         try:
             prepared.append(checks.check_prepared(prepare(trial, config), config))
-            names.append(_name(prepared[-1].trial))
+            names.append(trial_name(prepared[-1].trial))
         except ValueError as e:
             failures[str(trial.path)] = " ".join(str(e).split())
         if progress is not None:

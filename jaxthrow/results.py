@@ -132,6 +132,11 @@ _TRIAL_VARS = {  # per-trial attribute stored as a variable: (units, long name)
 }  # fmt: skip
 
 
+def trial_name(trial) -> str:
+    """A trial's name in the results: its metadata's (``trial``, else ``session_pitch``), else its file's stem."""
+    return trial.metadata.get("trial") or trial.metadata.get("session_pitch") or trial.path.stem
+
+
 def _read_as(prepared, config: Config, name: str) -> list[str]:
     """What was done to the trial on its way in (:func:`read_as`)."""
     trial = prepared.trial
@@ -142,7 +147,7 @@ def _read_as(prepared, config: Config, name: str) -> list[str]:
     notes.append(f"{prepared.handedness}-handed, {how}")
     if prepared.handedness == "left":
         notes.append("left-hander mirrored y -> -y in the model frame, so that the analysis sees a right-hander")
-    base = trial.metadata.get("trial") or trial.metadata.get("session_pitch") or trial.path.stem
+    base = trial_name(trial)
     if name != base:
         notes.append(f"trial name {base!r} already taken in this batch; named {name!r}")
     return notes
@@ -327,8 +332,7 @@ def _atomic(path: Path, write):
     os.replace(tmp, path)
 
 
-_TRIAL_ATTRS = ("source_file", "handedness", "body_mass_kg", "release_time_s", "filter", "ik_markers",
-                "ik_method", "calibration_iterations", "read_as", "filled_gaps")
+_TRIAL_ATTRS = tuple(k for k in _TRIAL_VARS if k != "segment_mass_kg")  # the scalar ones
 _OPTIONAL_ATTRS = {"read_as": "", "filled_gaps": "", "ik_method": "frames"}  # absent from older folders
 
 
