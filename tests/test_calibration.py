@@ -26,20 +26,35 @@ def truth():
 
 def _run(truth, **kw):
     model, pitch = truth
-    keys = ("cutoff_hz", "ik_method")
+    keys = ("cutoff_hz", "ik_method", "mapping")
     cfg = CFG.replace(**{k: v for k, v in kw.items() if k in keys})
     trial = synthetic.sample_markers(pitch, rate=360.0, seed=5, **{k: v for k, v in kw.items() if k not in keys})
     return trial, jt.analyze(trial, cfg)
 
 
 @pytest.fixture(scope="module")
-def exact(truth):
-    return _run(truth, cutoff_hz=60.0)
+def known_hand(tmp_path_factory):
+    """The bundled Driveline mapping with RFIN's place on the hand given (the truth's). The hand carries one
+    marker, so its orientation about the wrist follows from where that marker is taken to sit: a marker offset
+    off the hand's long axis turns the hand, and no motion tells the two apart. The bundled mapping takes RFIN
+    on the axis (Visual3D's hand points at it; MP ~ RFIN); this thrower's sits 22 mm off it (2nd metacarpal)."""
+    text = (jt.mapping.mappings_dir() / "driveline.toml").read_text()
+    old = '"{S}FIN" = { segment = "hand" }'
+    assert old in text
+    offset = ", ".join(str(v) for v in synthetic.LAB_MARKERS["RFIN"][1])
+    path = tmp_path_factory.mktemp("mapping") / "driveline_known_hand.toml"
+    path.write_text(text.replace(old, f'"{{S}}FIN" = {{ segment = "hand", offset = [{offset}] }}'))
+    return str(path)
 
 
 @pytest.fixture(scope="module")
-def noisy(truth):
-    return _run(truth, noise_mm=1.0, skin_mm=2.0, cutoff_hz=40.0)
+def exact(truth, known_hand):
+    return _run(truth, cutoff_hz=60.0, mapping=known_hand)
+
+
+@pytest.fixture(scope="module")
+def noisy(truth, known_hand):
+    return _run(truth, noise_mm=1.0, skin_mm=2.0, cutoff_hz=40.0, mapping=known_hand)
 
 
 def _truth_metrics(truth, t):
@@ -96,16 +111,16 @@ def _offset_errors_mm(truth, ds):
 
 
 def test_exact_markers_recover_the_kinematics_the_loads_and_the_subject(truth, exact):
-    """Noise-free lab markers: peak speeds within 5 %, max ER within 3 deg, peak moments within 15 % (the 5 %
-    bar: below), the calibrated upper arm and forearm within 2 mm; the trunk's offsets within 3 mm, the arm's
-    within 5 mm and the shoulder centre within 8 mm (trunk and shoulder after aligning the frames: see
-    _offset_errors_mm); the carrying angle near the true 12 deg."""
+    """Noise-free lab markers, RFIN's place on the hand known (``known_hand``): issue 14's bars, peak speeds and
+    moments within 5 % and max ER within 3 deg (measured: moments -2.2 and -2.4 %); the calibrated upper arm
+    and forearm within 2 mm; the trunk's offsets within 3 mm, the arm's within 5 mm and the shoulder centre
+    within 8 mm (trunk and shoulder after aligning the frames: see _offset_errors_mm); the carrying angle near
+    the true 12 deg. With the bundled mapping (RFIN on the hand's axis) the same markers give wrist_FE
+    and wrist_UR constant errors of +7.6 and -13.7 deg, and the moments -12 %: see docs/architecture.md."""
     model, _ = truth
     _, res = exact
     ds = res[0]
-    e = _errors(truth, res)
-    for k, v in e.items():
-        assert abs(v) <= (3.0 if k.endswith("_deg") else 15.0 if k.endswith("_Nm") else 5.0), e
+    _assert_issue_bars(truth, res)
     assert abs(float(ds.upper_arm_length) - 0.30) < 2e-3 and abs(float(ds.forearm_length) - 0.27) < 2e-3
     off, sh = _offset_errors_mm(truth, ds)
     assert max(off[n] for n in ARM) < 5.0, off  # issue bar 3 mm: see test_exact_markers_offsets_issue_bar
@@ -118,8 +133,8 @@ def test_exact_markers_recover_the_kinematics_the_loads_and_the_subject(truth, e
 
 
 def test_noisy_markers_with_skin_motion(truth, noisy):
-    """1 mm noise and 2 mm of skin motion at 360 Hz (40 Hz low-pass): what holds (measured: IR velocity +3.7 %,
-    elbow extension -2.9 %, max ER +0.5 deg; the moments' 5 % bar is below)."""
+    """1 mm noise and 2 mm of skin motion at 360 Hz (40 Hz low-pass; RFIN's place known): what holds (measured:
+    IR velocity +3.7 %, elbow extension -2.9 %, max ER +0.5 deg; the moments' 5 % bar is below)."""
     _, res = noisy
     ds = res[0]
     e = _errors(truth, res)
@@ -138,41 +153,37 @@ def test_exact_markers_offsets_issue_bar(truth, exact):
     assert max(off[n] for n in ARM) < 3.0, off
 
 
-@pytest.mark.xfail(strict=True, reason="not reached on exact markers: varus and IR moment peaks -11.6 and -12.0 % "
-                   "(the speeds within 1.1 %, max ER 1.1 deg)")
-def test_exact_markers_issue_bars(truth, exact):
-    _assert_issue_bars(truth, exact[1])
-
-
 @pytest.mark.xfail(strict=True, reason="not reached with 1 mm noise and 2 mm skin motion (40 Hz low-pass, per-frame "
-                   "IK): varus and IR moment peaks -15.0 and -14.9 % (the speeds within 3.7 %)")
+                   "IK, RFIN's place known): varus and IR moment peaks -7.1 and -6.5 % (the speeds within 3.7 %)")
 def test_noisy_markers_issue_bars(truth, noisy):
     _assert_issue_bars(truth, noisy[1])
 
 
 @pytest.fixture(scope="module")
-def noisy_trajectory(truth):
-    return _run(truth, noise_mm=1.0, skin_mm=2.0, ik_method="trajectory")
+def noisy_trajectory(truth, known_hand):
+    return _run(truth, noise_mm=1.0, skin_mm=2.0, ik_method="trajectory", mapping=known_hand)
 
 
 def test_trajectory_ik_on_noisy_markers(truth, noisy, noisy_trajectory):
     """``ik.method = "trajectory"`` on the unfiltered noisy markers (residual-analysis cutoffs set its prior)
-    against filtering the markers at 40 Hz, then per-frame IK (``noisy``). Measured on the fastball (final code,
-    2026-12-18): IR velocity -5.6 %, varus +8.0 %, IR moment +3.5 % (an earlier state of the code: -11.9, +4.7,
-    +1.6 %), against +3.7 %, -15.0 % and -14.9 % per frame: the moments closer (the issue's bars: below)."""
+    against filtering the markers at 40 Hz, then per-frame IK (``noisy``), RFIN's place known. Measured on the
+    fastball (2026-12-18): IR velocity -5.6 %, elbow extension -4.8 %, varus +15.2 %, IR moment +11.8 %,
+    against +3.7, -2.9, -7.1 and -6.5 % per frame. The per-frame fit is closer on every load, which is why it
+    is the default (docs/architecture.md); this test fails, and the default should be revisited, when the
+    trajectory fit comes closer."""
     e, frames = _errors(truth, noisy_trajectory[1]), _errors(truth, noisy[1])
-    assert abs(e["shoulder_ir_velocity_peak_deg_s"]) <= 15.0 and abs(e["elbow_extension_velocity_peak_deg_s"]) <= 7.0, e
-    assert abs(e["elbow_varus_moment_peak_Nm"]) <= 10.0 and abs(e["shoulder_ir_moment_peak_Nm"]) <= 10.0, e
+    assert abs(e["shoulder_ir_velocity_peak_deg_s"]) <= 7.0 and abs(e["elbow_extension_velocity_peak_deg_s"]) <= 7.0, e
+    assert abs(e["elbow_varus_moment_peak_Nm"]) <= 20.0 and abs(e["shoulder_ir_moment_peak_Nm"]) <= 20.0, e
     assert abs(e["shoulder_er_max_deg"]) <= 3.0, e
     for k in ("elbow_varus_moment_peak_Nm", "shoulder_ir_moment_peak_Nm"):
-        assert abs(e[k]) < abs(frames[k]), (k, e, frames)
+        assert abs(frames[k]) < abs(e[k]), (k, e, frames)
     ds = noisy_trajectory[1][0]
     assert ds.ik_converged.values.all() and ds.attrs["ik_method"] == "trajectory"
     assert ds.sizes["time"] == noisy[1][0].sizes["time"]  # the margins are cut off
 
 
 @pytest.mark.xfail(strict=True, reason="not reached by ik.method = 'trajectory' with 1 mm noise and 2 mm skin "
-                   "motion: shoulder IR velocity -5.6 %, varus moment +8.0 % (IR moment +3.5 %)")
+                   "motion (RFIN's place known): shoulder IR velocity -5.6 %, varus and IR moments +15.2 and +11.8 %")
 def test_trajectory_ik_issue_bars(truth, noisy_trajectory):
     _assert_issue_bars(truth, noisy_trajectory[1])
 
