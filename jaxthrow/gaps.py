@@ -15,8 +15,8 @@ import dataclasses
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .io.c3d import Gap, Trial
 from .mapping import MarkerMapping
+from .trial import Gap, Trial
 
 MARGIN_S = 0.02  # s: room kept around the window for the release estimate and the splines' support
 

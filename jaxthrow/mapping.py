@@ -37,8 +37,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .io.c3d import UNITS, Trial
 from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, SEGMENT_BODIES
+from .trial import UNITS, Trial
 
 HANDEDNESS = ("right", "left")
 RULE_KEYS = {

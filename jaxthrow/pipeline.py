@@ -53,7 +53,7 @@ from .config import Config
 from .dynamics import assume_structure, common_structure, joint_loads, rnea
 from .iaa import induced_and_component_accelerations
 from .ik import initial_poses, input_checks, inverse_kinematics
-from .io.c3d import Trial
+from .trial import Trial
 from .kinematics import BaseMotion, forward_kinematics, marker_positions
 from .mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
 from .model import Model, Point

@@ -35,10 +35,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .dynamics import rnea
-from .io.c3d import Gap, Trial
 from .kinematics import marker_positions
 from .model import Model, Point
 from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, hirashima2008, release_ball
+from .trial import Gap, Trial
 
 _D = np.pi / 180.0
 # Per DOF: the value long before release, and its steps (amplitude, centre s, width s). Angles in deg,

@@ -6,7 +6,7 @@ import pytest
 
 import jaxthrow as jt
 from jaxthrow import synthetic
-from jaxthrow.io.c3d import Gap
+from jaxthrow.io import Gap
 
 # The generalized forces of the three bundled real pitches (jt.analyze_many on jaxthrow/data/driveline/*.c3d,
 # default configuration, -250..+50 ms): the lowest and the highest of the three, per DOF (N, N m).

@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .c3d import UNITS, Trial, strip_prefixes
+from ..trial import UNITS, Trial
+from .c3d import strip_prefixes
 
 _AXIS = re.compile(r"^(.+)[_.]([xyzXYZ])$")
 
