@@ -128,18 +128,22 @@ def _styled(fn):
     return wrapper
 
 
-def is_translation(dof: str) -> bool:
-    """Whether ``dof`` is one of the trunk's prismatic DOFs (m, m/s, N) rather than an angle."""
+def is_translation(dof: str, ds=None) -> bool:
+    """Whether ``dof`` is a prismatic DOF (m, m/s, N) rather than an angle: the results ``ds``'s ``dof_type`` (the
+    model's joint types); without ``ds``, or for results saved before they held it, whether it is one of the
+    13-DOF model's trunk translations (:data:`TRANSLATIONS`)."""
+    if ds is not None and "dof_type" in ds.coords and dof in _str(ds["dof"].values):
+        return str(ds["dof_type"].values[_str(ds["dof"].values).index(dof)]) == "prismatic"
     return dof in TRANSLATIONS
 
 
-def source_label(source: str) -> str:
+def source_label(source: str, ds=None) -> str:
     """Legend name of an induced-acceleration source: ``"τ shoulder IE"``, ``"F trunk FB"``, ``"V"``,
     ``"g"`` (gravity, as ``g`` everywhere)."""
     if source in ("V", "g"):
         return source
     segment, name = source.split("_", 1)
-    return f"{'F' if is_translation(source) else 'τ'} {segment} {name}"
+    return f"{'F' if is_translation(source, ds) else 'τ'} {segment} {name}"
 
 
 def component_label(component: str) -> str:
@@ -151,9 +155,9 @@ def _component_style(component: str):
     return _COMPONENT_COLORS[int(component[-1])], _COMPONENT_STYLES[component[:-1]]
 
 
-def _units(dof: str):
-    """Display scale and units of ``dof``'s (velocity, acceleration, generalized force)."""
-    if is_translation(dof):
+def _units(dof: str, ds=None):
+    """Display scale and units of ``dof``'s (velocity, acceleration, generalized force) (:func:`is_translation`)."""
+    if is_translation(dof, ds):
         return 1.0, ("m/s", "m/s$^2$", "N")
     return 180.0 / np.pi, ("deg/s", "deg/s$^2$", "N m")
 
@@ -264,13 +268,13 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
     dofs = _str(ds["dof"].values)
     if dof not in dofs:
         raise ValueError(f"fig_dof: unknown dof {dof!r}; dofs: {', '.join(dofs)}")
-    scale, (u_v, u_a, u_f) = _units(dof)
+    scale, (u_v, u_a, u_f) = _units(dof, ds)
     sources = _str(ds["source"].values)
     t = _ms(ds)
     window = analysis_window(ds, dof)
     contribution = scale * np.asarray(ds["contribution"].sel(dof=dof).values, dtype=float)
     induced = scale * np.asarray(ds["induced_acceleration"].sel(dof=dof).values, dtype=float)
-    kind = "" if is_translation(dof) else "angular "
+    kind = "" if is_translation(dof, ds) else "angular "
 
     fig = Figure(figsize=(10.5, 7.2), layout="constrained")
     gs = fig.add_gridspec(3, 2, width_ratios=(2.3, 1.0))
@@ -296,7 +300,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
     ax_a.plot(t, f * measured, label="measured", **_MEASURED)
     for s, y in zip(major, shown.T):
         color, ls = SOURCE_STYLES.get(s, ("0.4", "-"))
-        ax_a.plot(t, f * y, color=color, ls=ls, lw=1.4, label=source_label(s))
+        ax_a.plot(t, f * y, color=color, ls=ls, lw=1.4, label=source_label(s, ds))
     ax_a.set_title(f"(b) {kind}acceleration and its major contributors", loc="left")
     ax_a.set_ylabel(f"acceleration ({prefix}{u_a})\n{sign}")
     _decorate_time(ax_a, ds, window)
@@ -305,8 +309,8 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
     force = np.asarray(ds["tau"].sel(dof=dof).values, dtype=float)
     ff, prefix_f = _power(force)
     ax_f.plot(t, ff * force, **_MEASURED)
-    ax_f.set_title(f"(c) {'force' if is_translation(dof) else 'torque'}", loc="left")
-    ax_f.set_ylabel(f"{'force' if is_translation(dof) else 'torque'} ({prefix_f}{u_f})\n{sign}")
+    ax_f.set_title(f"(c) {'force' if is_translation(dof, ds) else 'torque'}", loc="left")
+    ax_f.set_ylabel(f"{'force' if is_translation(dof, ds) else 'torque'} ({prefix_f}{u_f})\n{sign}")
     ax_f.set_xlabel("time from ball release (ms)")
     _decorate_time(ax_f, ds)
     for ax in (ax_v, ax_a):
@@ -317,7 +321,7 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
         ax_d,
         sources,
         contribution,
-        [source_label(s) for s in sources],
+        [source_label(s, ds) for s in sources],
         colors,
         f"integrated acceleration ({u_v})\n{sign}\nnet {np.nansum(contribution):+.4g} = change in velocity",
         highlight=dof,
@@ -347,7 +351,7 @@ def fig_decomposition(
     time_axes = []
     letters = "abcdefghijklmnopqrstuvwxyz"
     for i, dof in enumerate(dofs):
-        scale, (u_v, u_a, _) = _units(dof)
+        scale, (u_v, u_a, _) = _units(dof, ds)
         window = analysis_window(ds, dof)
         ax = fig.add_subplot(gs[i, 0], sharex=first)
         first = first or ax

@@ -33,7 +33,7 @@ class Finding(NamedTuple):
 
 
 def _fmt_sources(ds: xr.Dataset, dof: str, n: int = 3, sign: float = 1.0) -> str:
-    linear = plots.is_translation(dof)
+    linear = plots.is_translation(dof, ds)
     c = ds.contribution.sel(dof=dof).values * (1.0 if linear else DEG)
     unit = "m/s" if linear else "deg/s"
     order = np.argsort(-sign * c)[:n]
@@ -92,7 +92,7 @@ def contributions(ds: xr.Dataset, dof: str, n: int = 4) -> tuple[list[tuple[str,
     the ``n`` largest ``(source, value)``, the net total over all 15 sources and the change in the DOF's
     velocity over the same window (``contribution`` sums the induced accelerations, which sum to ``qdd``: the net
     equals the change, to the integration's round-off)."""
-    scale = 1.0 if plots.is_translation(dof) else DEG
+    scale = 1.0 if plots.is_translation(dof, ds) else DEG
     c = scale * ds.contribution.sel(dof=dof).values
     order = np.argsort(-np.abs(c), kind="stable")[:n]
     t0, t1 = plots.analysis_window(ds, dof)
@@ -106,10 +106,10 @@ def _contribution_rows(ds: xr.Dataset) -> list[list[str]]:
     rows = []
     for d in KEY_DOFS:
         top, net, change = contributions(ds, d)
-        linear = plots.is_translation(d)
+        linear = plots.is_translation(d, ds)
         unit, fmt = ("m/s", "+.3g") if linear else ("deg/s", "+.0f")
         pos, neg = plots.SIGNS[d]
-        rows.append([d, f"+ {pos}, − {neg}", ", ".join(f"{plots.source_label(k)} {v:{fmt}}" for k, v in top),
+        rows.append([d, f"+ {pos}, − {neg}", ", ".join(f"{plots.source_label(k, ds)} {v:{fmt}}" for k, v in top),
                      f"{net:{fmt}} {unit}", f"{change:{fmt}} {unit}"])  # fmt: skip
     return rows
 

@@ -38,7 +38,6 @@ from .calibration import parameters
 from .config import Config, is_path, load_config
 from .gaps import describe as describe_gaps
 from .iaa import VELOCITY_COMPONENT_NAMES
-from .models import HIRASHIMA_DOFS
 
 SUMMARY_COLUMNS = (
     "trial", "source_file", "handedness", "body_mass_kg", "release_time_s", "release_hand_speed_m_s",
@@ -50,13 +49,12 @@ SUMMARY_COLUMNS = (
     "driveline_shoulder_ir_velocity_peak_deg_s", "driveline_elbow_extension_velocity_peak_deg_s",
     "driveline_shoulder_er_max_deg", "upper_arm_length_m", "forearm_length_m", "carrying_angle_deg",
 )  # fmt: skip
-_PRISMATIC = 3  # the first three DOFs are translations
 
 
 def _dof_units(kind: str) -> str:
     lin = {"q": "m", "qd": "m/s", "qdd": "m/s^2", "tau": "N"}[kind]
     rot = {"q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "tau": "N m"}[kind]
-    return f"{lin} (trunk_FB, trunk_UD, trunk_RL); {rot} (the others)"
+    return f"{rot} (revolute DOFs); {lin} (prismatic DOFs; dof_type says which)"
 
 
 _VARS = {  # name: (dims, units, long name)
@@ -108,7 +106,8 @@ DRIVELINE_METRICS = ("max_shoulder_internal_rotational_velo", "max_elbow_extensi
 
 _COORD_ATTRS = {  # coordinate: (units, long name)
     "time": ("s", "time from ball release"),
-    "dof": ("1", "degree of freedom of the 13-DOF model"),
+    "dof": ("1", "degree of freedom of the model"),
+    "dof_type": ("1", "the DOF's joint type: revolute (an angle) or prismatic (a translation)"),
     "source": ("1", "induced-acceleration source: each DOF's generalized force, V (velocity-dependent), g (gravity)"),
     "component": ("1", "kinematic component of V (Hirashima et al. 2008, Eqs. 6-7)"),
     "marker": ("1", "model marker: the seven virtual markers, then the lab markers"),
@@ -183,8 +182,8 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
     data = {k: (dims, np.asarray(a[k]), {"units": u, "long_name": ln}) for k, (dims, u, ln) in _VARS.items()}
     coords = {
         "time": np.asarray(a["t"]),
-        "dof": list(HIRASHIMA_DOFS),
-        "source": list(HIRASHIMA_DOFS) + ["V", "g"],
+        "dof": list(m.dof_names),
+        "source": list(m.dof_names) + ["V", "g"],
         "component": list(VELOCITY_COMPONENT_NAMES),
         "marker": list(prepared.model.marker_names),
         "driveline_metric": list(DRIVELINE_METRICS),
@@ -192,6 +191,7 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
         "axis": ["x", "y", "z"],
     }
     coords = {k: (k, v, dict(zip(("units", "long_name"), _COORD_ATTRS[k]))) for k, v in coords.items()}
+    coords["dof_type"] = ("dof", list(m.joint_types), dict(zip(("units", "long_name"), _COORD_ATTRS["dof_type"])))
     attrs = {
         "trial": name,
         "source_file": str(prepared.trial.path),

@@ -189,6 +189,20 @@ def test_labels():
     assert plots.component_label("Bg1") == "$B_{g1}$" and plots.component_label("A0") == "$A_{0}$"
 
 
+def test_dof_kinds_come_from_the_results(results):
+    """A DOF's kind (angle or translation) is read from the results' ``dof_type`` (the model's joint types), not
+    from its name: a model whose elbow_PS were prismatic gets m/s and N, in the labels and the figures."""
+    assert "dof_type" not in results.coords  # the names' rule: results saved before dof_type existed
+    assert plots.is_translation("trunk_FB", results) and not plots.is_translation("elbow_PS", results)
+    kinds = ["prismatic" if d in ("trunk_FB", "trunk_UD", "trunk_RL", "elbow_PS") else "revolute" for d in HIRASHIMA_DOFS]
+    ds = results.assign_coords(dof_type=("dof", kinds))
+    assert plots.is_translation("elbow_PS", ds) and not plots.is_translation("shoulder_IE", ds)
+    assert plots.source_label("elbow_PS", ds) == "F elbow PS" and plots.source_label("elbow_PS") == "τ elbow PS"
+    labels = [ax.get_ylabel() for ax in plots.fig_dof(ds, "elbow_PS").axes]
+    assert any("m/s" in y for y in labels) and any("(N)" in y for y in labels), labels
+    assert not any("deg" in y for y in labels), labels
+
+
 def test_fig_decomposition(results):
     fig = plots.fig_decomposition(results, n_major=3)
     _check(fig, 6, 3)
