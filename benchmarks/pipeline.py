@@ -20,8 +20,8 @@ median of ``--repeats`` runs, after a first call that compiles):
   dynamics at every RK4 stage time, RK4 from -150 ms, marker errors): each alone, vmapped over ``--chunk``
   trials as in ``run_prepared``, chunk after chunk on one thread; the model's structure folded and checked
   as in the pipeline;
-* ``run_prepared`` (stages 6-8 together, as the pipeline runs them: chunks on one thread per core), and on
-  one thread, beside the sum of its stages;
+* ``run_prepared`` (stages 6-8 together, as the pipeline runs them: one chunk at a time), beside the sum of its
+  stages;
 * ``write`` (``trial_dataset`` and ``Results.save`` of one trial's folder, atomically, as ``jaxthrow batch``
   does);
 * the whole, steady state: ``prepare + run_prepared + write`` per trial.
@@ -34,7 +34,21 @@ pipeline._frame, in_axes=(None, 0, 0, 0, 0))`` call per trial, the trial's own m
 - g_pin)`` and ``g = -g_pin`` give jaxthrow's seed convention ``M qdd = tau + V + g``; its induced
 accelerations are checked against the pipeline's.
 
+* ``--cluster``: instead, batches on Dask (:mod:`jaxthrow.cluster`, issue 16) beside the in-process path, all
+  on the bundled pitches copied to ``--cluster-trials`` (24) files with a metadata table, read, analysed and
+  written as ``jaxthrow batch`` does (the trials' folders, not the end-of-batch summary and combined results):
+  in this process one chunk at a time (``batch.run_step``); the steps of the thread pool that ``run_prepared``
+  had before (stages 6-8 of ``chunk`` x 2 trials, prepared one after another, on 2 threads, and the same on 1);
+  a local cluster of 1 and of 2 worker processes (one thread each), once its workers have read the programs. The
+  paths run in turn, ``--repeats`` times, so that the machine's other load falls on each alike: trials/s (median),
+  the ratio to the in-process path and CPU seconds per trial (this process and the workers). Then the per-task
+  overhead (a no-op task's round trip, 200 no-op tasks at once, and a batch task's wall time on the client less
+  its own), the bytes per trial in and out, and each worker's compilation (its first task's time less a warm
+  task's) without a persistent cache, with a shared one that starts empty (the first task alone fills it), and
+  with it filled.
+
     python benchmarks/pipeline.py [--real 96] [--trials 100] [--chunk 8] [--repeats 3] [--quick] [--no-pinocchio]
+    python benchmarks/pipeline.py --cluster [--cluster-trials 24] [--chunk 4] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -207,11 +221,8 @@ def bench(trials, config, chunk, repeats, label):
         total += dt
         rows.append((name, n / dt, first))
     rows.append(("stages 6-8 apart, summed (one thread)", n / total, None))
-    dt1 = median_time(lambda: run_prepared(prepared, config, chunk, threads=1, first_alone=False), repeats)
-    rows.append(("run_prepared, one thread", n / dt1, run_first))
-    dt_run = median_time(lambda: run_prepared(prepared, config, chunk, first_alone=False), repeats)
-    threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    rows.append((f"run_prepared, {threads} threads (stages 6-8)", n / dt_run, None))
+    dt_run = median_time(lambda: run_prepared(prepared, config, chunk), repeats)
+    rows.append(("run_prepared (stages 6-8, one chunk at a time)", n / dt_run, run_first))
     out = Path(tempfile.mkdtemp(prefix="jaxthrow-bench-"))
     try:
 
@@ -311,6 +322,202 @@ def bench_pinocchio(prepared, analyses, repeats, ia_ref):
     return frames / dt, err
 
 
+def cluster_inputs(n):
+    """The bundled pitches copied to ``n`` files of their own names in a temporary folder, with a metadata table
+    (the OBP layout) that gives each its pitch's bundled row under a name of its own: ``(root, files, table)``."""
+    import csv
+
+    from jaxthrow.io import bundled_trials
+
+    root = Path(tempfile.mkdtemp(prefix="jaxthrow-cluster-"))
+    (root / "in").mkdir()
+    src = bundled_trials()
+    with open(src[0].parent / "metadata.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        fields, bundled = reader.fieldnames, {r["filename_new"]: r for r in reader}
+    rows = []
+    for i in range(n):
+        p = src[i % len(src)]
+        name = f"k{i:03d}_{p.name}"
+        shutil.copy(p, root / "in" / name)
+        rows.append(
+            {
+                **bundled[p.name],
+                "filename_new": name,
+                "session_pitch": f"{bundled[p.name]['session_pitch']}_{i}",
+            }
+        )
+    with open(root / "metadata.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+    return root, sorted((root / "in").iterdir()), root / "metadata.csv"
+
+
+def _thread_steps(files, out, config, read, chunk, threads):
+    """A batch as ``jaxthrow batch`` ran it before issue 16: steps of ``chunk`` x ``threads`` trials read and
+    prepared one after another, their stages 6-8 a chunk per thread (``ThreadPoolExecutor``, as ``run_prepared``
+    did), then written."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from jaxthrow import batch, pipeline
+    from jaxthrow.results import Results
+
+    step = chunk * threads
+    with ThreadPoolExecutor(threads) as pool:
+        for i in range(0, len(files), step):
+            prepared, _ = pipeline.prepare_many([read(p) for p in files[i : i + step]], config)
+            parts = [prepared[k : k + chunk] for k in range(0, len(prepared), chunk)]
+            analyses = [
+                a
+                for r in pool.map(lambda q: pipeline.run_prepared(q, config, chunk, pad=True), parts)
+                for a in r
+            ]
+            for ds in pipeline.trial_datasets(prepared, analyses, config):
+                batch.save_trial(Results([ds], config), batch.trial_folder(out, ds.attrs["source_file"]))
+
+
+def _cluster_tasks(client, files, out, config, read, chunk):
+    """The batch tasks of ``files`` on ``client`` (:func:`jaxthrow.cluster.run_batch`'s order: the first alone):
+    their :class:`jaxthrow.cluster.Task` s."""
+    from jaxthrow import cluster
+
+    parts = [[str(p) for p in files[i : i + chunk]] for i in range(0, len(files), chunk)]
+    tasks = []
+
+    def done(k, result):
+        if isinstance(result, Exception):
+            raise result
+        assert not result.failures, result.failures
+        tasks.append(result)
+
+    cluster._tasks(client, cluster.batch_task, parts, (str(out), config, read, chunk), done)
+    return tasks
+
+
+def _first_tasks(env, files, out, config, read, chunk, alone):
+    """A fresh 2-worker cluster with the workers' environment ``env``: one task of ``chunk`` trials on each worker,
+    the second after the first (``alone``) or both at once; each worker's first task's wall time (s), in order."""
+    from jaxthrow import cluster
+
+    with cluster.local_cluster(2, env=env) as client:
+        workers = sorted(client.scheduler_info()["workers"])
+        args = (str(out), config, read, chunk)
+        parts = [[str(p) for p in files[k * chunk : (k + 1) * chunk]] for k in range(2)]
+        if alone:
+            return [client.submit(cluster.batch_task, q, *args, workers=[w], pure=False).result().seconds
+                    for q, w in zip(parts, workers)]  # fmt: skip
+        futures = [
+            client.submit(cluster.batch_task, q, *args, workers=[w], pure=False)
+            for q, w in zip(parts, workers)
+        ]
+        return [f.result().seconds for f in futures]
+
+
+def _cpu(client=None) -> float:
+    """CPU seconds (user + system) used so far by this process and, with ``client``, its workers."""
+    t = os.times()
+    if client is None:
+        return t.user + t.system
+    return t.user + t.system + sum(client.run(lambda: sum(os.times()[:2])).values())
+
+
+def bench_cluster(n, chunk, repeats):
+    """The ``--cluster`` section (module docstring); prints its tables."""
+    import distributed
+    import jax
+
+    from jaxthrow import _cache, batch, cluster
+    from jaxthrow.cli import read_trial
+    from jaxthrow.config import Config
+
+    root, files, table = cluster_inputs(n)
+    config = Config(metadata=str(table))
+    out = root / "out"
+    cache = jax.config.jax_compilation_cache_dir
+    print(f"cluster: {n} bundled pitches as files, chunk {chunk}, median of {repeats}; dask {distributed.__version__}; "
+          f"compilation cache {cache}")  # fmt: skip
+
+    def in_process():
+        for i in range(0, n, chunk):
+            batch.run_step(files[i : i + chunk], out, config, read_trial, chunk)
+
+    t = time.perf_counter()
+    in_process()  # compiles, or reads the programs
+    first = {"in this process, one chunk at a time": time.perf_counter() - t}
+    last, overhead = {}, {}
+    with cluster.local_cluster(1) as c1, cluster.local_cluster(2) as c2:
+        clients = {1: c1, 2: c2}
+        for workers, client in clients.items():  # each worker reads the programs
+            t = time.perf_counter()
+            _cluster_tasks(client, files[: chunk * workers], out, config, read_trial, chunk)
+            first[f"local cluster, {workers} worker process(es)"] = time.perf_counter() - t
+
+        def on_cluster(workers):
+            last[workers] = _cluster_tasks(clients[workers], files, out, config, read_trial, chunk)
+
+        paths = [
+            ("in this process, one chunk at a time", in_process, None),
+            *[(f"before: stages 6-8 of a step on {k} thread(s)",
+               lambda k=k: _thread_steps(files, out, config, read_trial, chunk, k), None) for k in (1, 2)],
+            *[(f"local cluster, {w} worker process(es)", lambda w=w: on_cluster(w), clients[w]) for w in (1, 2)],
+        ]  # fmt: skip
+        walls, cpus = {name: [] for name, _, _ in paths}, {name: [] for name, _, _ in paths}
+        for _ in range(repeats):  # the paths in turn, so that the machine's other load falls on each alike
+            for name, fn, client in paths:
+                c, t = _cpu(client), time.perf_counter()
+                fn()
+                walls[name].append(time.perf_counter() - t)
+                cpus[name].append(_cpu(client) - c)
+                if client is c1:  # the client's wall time of a batch task less the task's own
+                    tasks = last[1]
+                    overhead.setdefault("batch task (1 worker): client's wall - task's wall", []).append(
+                        (walls[name][-1] - sum(x.seconds for x in tasks)) / len(tasks)
+                    )
+        warm_task = float(np.median([x.seconds for x in last[1]]))
+        one = time.perf_counter()
+        for _ in range(50):
+            c2.submit(int, 0, pure=False).result()
+        overhead["no-op task, submit + result, one at a time"] = [(time.perf_counter() - one) / 50]
+        one = time.perf_counter()
+        distributed.wait([c2.submit(int, i, pure=False) for i in range(200)])
+        overhead["no-op task, 200 at once (per task)"] = [(time.perf_counter() - one) / 200]
+    base = n / np.median(walls[paths[0][0]])
+    print(f"{'path':<52}{'trials/s':>10}{'ratio':>8}{'CPU s/trial':>13}{'first s':>9}")
+    for name, _, _ in paths:
+        rate, cpu = n / np.median(walls[name]), np.median(cpus[name]) / n
+        f = f"{first[name]:.1f}" if name in first else ""
+        print(f"{name:<52}{rate:>10.2f}{rate / base:>7.2f}x{cpu:>13.2f}{f:>9}")
+    print(
+        "  (CPU s: of this process and the workers; 'first s': the first batch, compiling or reading the programs)"
+    )
+    print(f"per-task overhead (a task of {chunk} trials takes {warm_task:.2f} s on a warm worker)")
+    for name, dt in overhead.items():
+        print(f"  {name:<60}{1e3 * np.median(dt):>8.1f} ms")
+
+    size_in = float(np.mean([p.stat().st_size for p in files]))
+    folders = [batch.trial_folder(out, p) for p in files]
+    size_out = float(np.mean([sum(f.stat().st_size for f in d.rglob("*") if f.is_file()) for d in folders]))
+    print(
+        f"bytes per trial: in (C3D) {size_in / 1e6:.2f} MB, out (its results folder) {size_out / 1e6:.2f} MB"
+    )
+
+    print("compilation per worker: its first task less a warm task, 2 workers (s)")
+    flags = {"XLA_FLAGS": os.environ.get("XLA_FLAGS", "")}
+    for label, env, alone in (
+        ("no persistent cache, both at once", {_cache.ENV: "off", **flags}, False),
+        (
+            "shared cache, empty: first alone, then the second",
+            {_cache.ENV: str(root / "shared"), **flags},
+            True,
+        ),
+        ("shared cache, filled (a fresh cluster)", {_cache.ENV: str(root / "shared"), **flags}, False),
+    ):
+        firsts = _first_tasks(env, files, out, config, read_trial, chunk, alone)
+        print(f"  {label:<52}" + "  ".join(f"{x - warm_task:7.1f}" for x in firsts))
+    shutil.rmtree(root, ignore_errors=True)
+
+
 def report(label, rows, n, chunk, repeats):
     print(f"{label}: {n} trials, chunk {chunk}, median of {repeats}")
     print(f"{'stage':<48}{'trials/s':>10}{'ms/trial':>10}{'first call s':>14}")
@@ -330,6 +537,10 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-pinocchio", action="store_true", help="skip the dynamics stage beside Pinocchio")
     ap.add_argument("--quick", action="store_true", help="6 real and 4 synthetic trials, chunk 2, 1 repeat")
+    ap.add_argument(
+        "--cluster", action="store_true", help="batches on a local Dask cluster beside this process"
+    )
+    ap.add_argument("--cluster-trials", type=int, default=24, help="trial files of the --cluster section")
     args = ap.parse_args(argv)
     if args.quick:
         args.real, args.trials, args.chunk, args.repeats = 6, 4, 2, 1
@@ -343,6 +554,9 @@ def main(argv=None):
         f"float64, jax {jax.__version__}, {threads} cores; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; "
         f"601 frames per trial (2000 Hz, -250 .. +50 ms)\n"
     )
+    if args.cluster:
+        bench_cluster(args.cluster_trials, args.chunk, args.repeats)
+        return 0
     if args.real:
         rows, _, _ = bench(real_trials(args.real), Config(), args.chunk, args.repeats, "real")
         report(

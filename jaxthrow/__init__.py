@@ -56,6 +56,7 @@ from .config import Config, load_config  # noqa: E402
 from .results import Results, load as load_results  # noqa: E402
 from .pipeline import analyze, analyze_many, clinical_moments  # noqa: E402
 from . import sensitivity  # noqa: E402
+from . import cluster  # noqa: E402  (imports Dask only when used)
 
 __all__ = [
     "VELOCITY_COMPONENT_NAMES",
@@ -64,6 +65,7 @@ __all__ = [
     "analyze",
     "analyze_many",
     "clinical_moments",
+    "cluster",
     "component_accelerations",
     "induced_accelerations",
     "load_config",

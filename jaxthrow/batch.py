@@ -6,7 +6,8 @@ An output folder holds ``trials/<file name>/`` for every trial analysed (a resul
 (one row per trial done so far, rewritten after every step), and at the end the combined ``results.nc``,
 ``config.toml``, figures and ``report.md`` (:func:`jaxthrow.report.write`). Every file is written to a
 temporary name and moved into place (``os.replace``), so an interrupted run leaves no truncated file; it loses
-at most the step in flight: ``chunk`` trials per core, prepared, then analysed vmapped at once.
+at most the step in flight: ``chunk`` trials, prepared, then analysed vmapped at once (on a cluster,
+:mod:`jaxthrow.cluster`, the chunks in flight: one per worker).
 
 A rerun with another configuration is refused (``trials/config.toml`` reads differently), unless ``force``: then every
 trial is redone. Trials that failed are tried again.
@@ -81,15 +82,46 @@ def _saved_config(path: Path) -> Config | None:
         return None
 
 
+def run_step(paths: Sequence[Path], out: Path, config: Config, read: Callable, chunk: int,
+             progress: Callable[[str, int, int], None] | None = None) -> tuple[list[str], dict[str, str]]:  # fmt: skip
+    """One step of a batch: read the trial files ``paths`` (``read(path)``; a ``ValueError`` is that trial's
+    failure), analyse them (one compiled call of ``chunk`` trials, padded) and save each trial's folder.
+    Returns the files done and ``{file: why}`` of those that failed (their stale folders removed: a ``--force``
+    rerun's). Run in the batch's process, or by a cluster's worker (:mod:`jaxthrow.cluster`)."""
+    from .pipeline import analyze_many
+
+    trials, failures = [], {}
+    for p in paths:
+        try:
+            trials.append(read(p))
+        except ValueError as e:
+            failures[str(p)] = " ".join(str(e).split())
+
+    def stepped(stage, n, total):  # the files that could not be read count as done
+        if progress is not None:
+            progress(stage, len(paths) - len(trials) + n, len(paths))
+
+    r = analyze_many(trials, config, chunk, progress=stepped, pad=True)
+    failures.update(r.failures)
+    for f in failures:
+        shutil.rmtree(trial_folder(out, f), ignore_errors=True)
+    for ds in r.datasets:
+        save_trial(Results([ds], config), trial_folder(out, ds.attrs["source_file"]))
+    return [str(p) for p in paths if str(p) not in failures], failures
+
+
 def run(files: Sequence[Path], out: str | os.PathLike, config: Config, read: Callable, *, force: bool = False,
-        chunk: int = 8, threads: int | None = None, progress: Callable[[str, int, int], None] | None = None,
-        log: Callable[[str], None] = print) -> tuple[Results, int]:  # fmt: skip
+        chunk: int = 8, progress: Callable[[str, int, int], None] | None = None,
+        log: Callable[[str], None] = print, client=None) -> tuple[Results, int]:  # fmt: skip
     """Analyse the trial ``files`` into ``out`` (module docstring); ``read(path)`` reads one (a
     ``ValueError`` is that trial's failure). Returns the combined :class:`Results` of every trial done (its
     ``failures``: this run's) and the number skipped as done before. ``log`` gets one line per failure.
-    ``ValueError`` if ``out`` holds another configuration's results and not ``force``."""
-    from .pipeline import analyze_many
+    ``ValueError`` if ``out`` holds another configuration's results and not ``force``.
 
+    A step is one chunk (:func:`run_step`), in this process, one after another; with ``client`` (a
+    ``dask.distributed.Client``), each chunk is a task on its workers, which write the trials' folders into
+    ``out`` themselves (a folder they share; ``read`` must be picklable), and ``summary.csv`` is written at the
+    end (:func:`jaxthrow.cluster.run_batch`)."""
     out = Path(out)
     saved = out / TRIALS / "config.toml"  # the batch's own (save() rewrites the mapping's path in out/'s)
     if saved.is_file() and not force and _saved_config(saved) != config:
@@ -101,40 +133,30 @@ def run(files: Sequence[Path], out: str | os.PathLike, config: Config, read: Cal
     write_text(saved, config.to_toml())
     done = [p for p in files if not force and (trial_folder(out, p) / "results.nc").is_file()]
     todo = [p for p in files if p not in set(done)]
-    if threads is None:
-        threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     chunk = max(1, min(chunk, len(todo)))
-    step = chunk * max(1, threads)
-    failures: dict[str, str] = {}
-    offset = [0]
 
-    def overall(stage, n, total):
-        if progress is not None:
-            progress(stage, offset[0] + n, len(todo))
+    def finished():
+        return [trial_folder(out, p) for p in files if (trial_folder(out, p) / "results.nc").is_file()]
 
-    for i in range(0, len(todo), step):
-        trials = []
-        for p in todo[i : i + step]:
-            try:
-                trials.append(read(p))
-            except ValueError as e:
-                failures[str(p)] = " ".join(str(e).split())
-                log(f"FAILED {Path(p).name}: {failures[str(p)]}")
-                shutil.rmtree(trial_folder(out, p), ignore_errors=True)  # a --force rerun's stale results
-        offset[0] = i + len(todo[i : i + step]) - len(trials)
-        r = analyze_many(trials, config, chunk, progress=overall, pad=True, first_alone=i == 0)
-        for f, why in r.failures.items():
-            failures[f] = why
-            log(f"FAILED {Path(f).name}: {why}")
-            shutil.rmtree(trial_folder(out, f), ignore_errors=True)
-        for ds in r.datasets:
-            save_trial(Results([ds], config), trial_folder(out, ds.attrs["source_file"]))
-        offset[0] = i + len(todo[i : i + step])
-        write_summary(
-            out, [trial_folder(out, p) for p in files if (trial_folder(out, p) / "results.nc").is_file()]
-        )
-    if not todo:
-        write_summary(out, [trial_folder(out, p) for p in done])
+    if client is not None:
+        from .cluster import run_batch
+
+        failures = run_batch(client, todo, out, config, read, chunk, progress=progress, log=log)
+    else:
+        failures = {}
+        for i in range(0, len(todo), chunk):
+
+            def overall(stage, n, total, i=i):
+                if progress is not None:
+                    progress(stage, i + n, len(todo))
+
+            _, failed = run_step(todo[i : i + chunk], out, config, read, chunk, progress=overall)
+            for f, why in failed.items():
+                failures[f] = why
+                log(f"FAILED {Path(f).name}: {why}")
+            write_summary(out, finished())
+    if client is not None or not todo:
+        write_summary(out, finished())
     folders = [trial_folder(out, p) for p in files if str(p) not in failures]
     datasets = [ds for f in folders if (f / "results.nc").is_file() for ds in load(f).datasets]
     return Results(_unique(datasets), config, failures), len(done)

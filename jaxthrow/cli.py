@@ -5,7 +5,8 @@
   [--units U]``: one C3D / TRC / CSV trial (``out/<file stem>``); a trial that fails a plausibility check
   (:mod:`jaxthrow.checks`) is an error (exit 2).
 - ``jaxthrow batch DIR --out DIR [...]``: every trial file in a folder, with a progress bar; a trial that fails
-  is reported in one line and the others go on; exit 1 listing the failures.
+  is reported in one line and the others go on; exit 1 listing the failures. ``--workers N`` runs it on a
+  local Dask cluster, ``--scheduler ADDRESS`` on a running one (:mod:`jaxthrow.cluster`).
 - ``jaxthrow report DIR``: redraw the figures and report of a saved results folder (its title kept).
 - ``jaxthrow --version``; ``jaxthrow`` alone prints the usage.
 - ``jaxthrow preview [FILE.c3d ...]``: a one-frame look at real pitches (13-DOF model and 7-DOF arm).
@@ -14,6 +15,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -75,7 +77,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True, metavar="DIR", help="output folder")
     b.add_argument("--no-figures", action="store_true", help="skip the per-trial figures")
     b.add_argument("--chunk", type=int, default=8, metavar="N", help="trials vmapped per compiled call (default "
-                   "8); a step is one chunk per core, written when done")
+                   "8); a step (a task on a cluster) is one chunk, written when done")
+    on = b.add_mutually_exclusive_group()
+    on.add_argument("--workers", type=int, metavar="N", help="run on a local Dask cluster of N worker processes, "
+                    "one thread each (needs jaxthrow[cluster]; default: this process, one chunk at a time)")
+    on.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster whose scheduler is at ADDRESS "
+                    "(tcp://host:port, or a scheduler file); its workers must see DIR and --out at the same paths")
     b.add_argument("--force", action="store_true", help="redo the trials already done in --out (default: skip "
                    "them; a rerun resumes an interrupted batch)")
     _common(b)
@@ -171,6 +178,33 @@ def _analyze(args) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _client(args):
+    """The batch's Dask client (:mod:`jaxthrow.cluster`): a local cluster for ``--workers``, the scheduler at
+    ``--scheduler``, else ``None`` (this process)."""
+    if args.workers is None and args.scheduler is None:
+        yield None
+        return
+    from . import cluster
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: expected a positive number of worker processes")
+    try:
+        cluster.distributed()
+    except ImportError as e:
+        raise UsageError(f"--{'workers' if args.scheduler is None else 'scheduler'}: {e}") from None
+    if args.scheduler is None:
+        with cluster.local_cluster(args.workers) as client:
+            yield client
+        return
+    try:
+        client = cluster.connect(args.scheduler)
+    except ConnectionError as e:
+        raise UsageError(f"--scheduler {e}") from None
+    with client:
+        yield client
+
+
 def _batch(args) -> int:
     from . import batch, report
 
@@ -201,8 +235,9 @@ def _batch(args) -> int:
 
     if args.chunk < 1:
         raise UsageError(f"--chunk {args.chunk}: expected a positive number of trials")
-    results, skipped = batch.run(files, args.out, config, read, force=args.force, chunk=args.chunk,
-                                 progress=progress, log=log)
+    with _client(args) as client:
+        results, skipped = batch.run(files, args.out, config, read, force=args.force, chunk=args.chunk,
+                                     progress=progress, log=log, client=client)
     if not ended[0]:
         print(file=sys.stderr)
     if skipped:

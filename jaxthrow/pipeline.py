@@ -37,10 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import itertools
-import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import equinox as eqx
@@ -53,7 +50,6 @@ from .config import Config
 from .dynamics import assume_structure, common_structure, joint_loads, rnea
 from .iaa import induced_and_component_accelerations
 from .ik import initial_poses, input_checks, inverse_kinematics
-from .trial import Trial
 from .kinematics import BaseMotion, forward_kinematics, marker_positions
 from .mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
 from .model import Model, Point
@@ -61,6 +57,7 @@ from .models import HIRASHIMA_MARKERS, hirashima2008, hirashima2008_from_markers
 from .results import Results, trial_dataset, trial_name
 from .signal import filtfilt, residual_cutoff, spline_eval, spline_fit
 from .simulate import marker_errors_mm, resimulate
+from .trial import Trial
 
 JOINTS = ("shoulder", "elbow", "wrist")
 _JOINT_DOF = {"shoulder": "shoulder_FE", "elbow": "elbow_EF", "wrist": "wrist_FE"}  # first DOF of each joint
@@ -562,23 +559,33 @@ def _statics(config: Config) -> tuple:
             config.iterations, q_cutoff, config.order, config.ik_method, config.ik_smoothing, margin_frames(config))  # fmt: skip
 
 
+def _unsigned(known):
+    """A :func:`jaxthrow.dynamics.common_structure` with every ``-0.0`` as ``0.0``: the structure takes its first
+    model's zeros, and a subject whose calibrated rotations hold ``-0.0`` where another's hold ``0.0`` (equal, but
+    another ``repr``) would otherwise key, trace and compile a program of its own (one of the bundled pitches
+    does), in every process and for every batch whose first trial it is."""
+    if known is None:
+        return None
+    return tuple((name, tuple(None if x is None else x + 0.0 for x in values)) for name, values in known)
+
+
 def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk: int = 8,
-                 progress: Callable[[int], None] | None = None,
-                 threads: int | None = None, *, pad: bool = False, first_alone: bool = True) -> list[Analysis]:  # fmt: skip
+                 progress: Callable[[int], None] | None = None, *, pad: bool = False) -> list[Analysis]:  # fmt: skip
     """Stages 6-8 of prepared trials, ``chunk`` at a time (vmapped; the last chunk is padded by repeating
     its first trial, so every call has the same shape and compiles once). ``progress(n)`` after each chunk.
 
-    The first chunk runs alone (it compiles; ``first_alone=False``: it was compiled before); the others run
-    ``threads`` at a time (default: one per CPU core), each chunk's compiled call on its own thread: XLA runs
-    most of a call's kernels on one core. ``pad``: keep ``chunk`` even for fewer trials (a caller that comes
+    One chunk's compiled call at a time, on the caller's thread: two executions at once in one process can
+    deadlock jax 0.10.2's CPU runtime (docs/architecture.md, *One execution per process*); more cores are used by
+    more processes (:mod:`jaxthrow.cluster`). ``pad``: keep ``chunk`` even for fewer trials (a caller that comes
     back with more, :mod:`jaxthrow.batch`, then compiles once).
     """
     static = _statics(config)
     # One structure for all chunks (one compilation): each model's, with the ball in the hand and released.
-    known = common_structure([m for p in prepared for m in (p.model, release_ball(p.model))])
+    known = _unsigned(common_structure([m for p in prepared for m in (p.model, release_ball(p.model))]))
     chunk = max(1, chunk if pad else min(chunk, len(prepared)))
-
-    def run(part: list[Prepared]) -> list[Analysis]:
+    out: list[Analysis] = []
+    for i in range(0, len(prepared), chunk):
+        part = list(prepared[i : i + chunk])
         n = len(part)
         for p in part:  # the inputs' checks at the boundary, trial by trial (the program's flags name the chunk)
             _guards.raise_checks(input_checks(p.markers, p.weights), str(p.trial.path))
@@ -588,40 +595,53 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
         a, flags = _run_batch(jax.tree.map(jnp.asarray, args), static, known)
         flags.raise_any(", ".join(dict.fromkeys(str(p.trial.path) for p in part)))
         a = jax.tree.map(np.asarray, a)
-        return [Analysis(*(x[k] for x in a)) for k in range(n)]
-
-    parts = [list(prepared[i : i + chunk]) for i in range(0, len(prepared), chunk)]
-    if not parts:
-        return []
-    if threads is None:
-        threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    out: list[Analysis] = []
-    first = [run(parts[0])] if first_alone else []
-    with ThreadPoolExecutor(max(1, min(threads, len(parts) - len(first)))) as pool:
-        for analyses in itertools.chain(first, pool.map(run, parts[len(first) :])):
-            out += analyses
-            if progress is not None:
-                progress(len(analyses))
+        out += [Analysis(*(x[k] for x in a)) for k in range(n)]
+        if progress is not None:
+            progress(n)
     return out
 
 
-def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int = 8,
-                 progress: Callable[[str, int, int], None] | None = None, **run) -> Results:  # fmt: skip
-    """Analyse many trials (see :func:`analyze`): stages 1-5 per trial, 6-8 vmapped ``chunk`` trials at a time.
-
-    A trial that fails stages 1-5 (``ValueError``: a missing marker, a trial too short, ...) goes into
-    ``Results.failures`` and the others go on. ``progress(stage, done, total)`` is called as work completes.
-    ``run``: :func:`run_prepared`'s keywords (``pad``, ``first_alone``, ``threads``).
-    """
-    prepared, failures, names = [], {}, []
+def prepare_many(trials: Sequence[Trial], config: Config = Config(),
+                 progress: Callable[[str, int, int], None] | None = None) -> tuple[list[Prepared], dict[str, str]]:  # fmt: skip
+    """Stages 1-5 and the plausibility checks of each trial: ``(prepared, failures)``, the trials that passed and
+    ``{file: why}`` of those that did not (a ``ValueError``: a missing marker, a trial too short, ...)."""
+    prepared, failures = [], {}
     for i, trial in enumerate(trials):
         try:
             prepared.append(checks.check_prepared(prepare(trial, config), config))
-            names.append(trial_name(prepared[-1].trial))
         except ValueError as e:
             failures[str(trial.path)] = " ".join(str(e).split())
         if progress is not None:
             progress("prepare", i + 1, len(trials))
+    return prepared, failures
+
+
+def trial_datasets(prepared: Sequence[Prepared], analyses: Sequence[Analysis], config: Config = Config()) -> list:
+    """The trials' :class:`xarray.Dataset` s (:func:`jaxthrow.results.trial_dataset`), named by
+    :func:`jaxthrow.results.trial_name`, a repeated name numbered (``name_2``, ...) in this order."""
+    seen: dict[str, int] = {}
+    out = []
+    for p, a in zip(prepared, analyses):
+        n = trial_name(p.trial)
+        seen[n] = seen.get(n, 0) + 1
+        out.append(trial_dataset(p, a, config, n if seen[n] == 1 else f"{n}_{seen[n]}"))
+    return out
+
+
+def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int = 8,
+                 progress: Callable[[str, int, int], None] | None = None, *, client=None, **run) -> Results:  # fmt: skip
+    """Analyse many trials (see :func:`analyze`): stages 1-5 per trial, 6-8 vmapped ``chunk`` trials at a time.
+
+    A trial that fails stages 1-5 (``ValueError``: a missing marker, a trial too short, ...) goes into
+    ``Results.failures`` and the others go on. ``progress(stage, done, total)`` is called as work completes.
+    ``run``: :func:`run_prepared`'s keywords (``pad``). ``client``: a ``dask.distributed.Client``; each chunk is
+    then a task on its workers (:func:`jaxthrow.cluster.analyze_many`; the same results).
+    """
+    if client is not None:
+        from . import cluster
+
+        return cluster.analyze_many(trials, config, client, chunk, progress)
+    prepared, failures = prepare_many(trials, config, progress)
     done = [0]
 
     def step(n):
@@ -630,12 +650,7 @@ def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int 
             progress("analyze", done[0], len(prepared))
 
     analyses = run_prepared(prepared, config, chunk, step, **run) if prepared else []
-    seen: dict[str, int] = {}
-    datasets = []
-    for p, a, n in zip(prepared, analyses, names):
-        seen[n] = seen.get(n, 0) + 1
-        datasets.append(trial_dataset(p, a, config, n if seen[n] == 1 else f"{n}_{seen[n]}"))
-    return Results(datasets, config, failures)
+    return Results(trial_datasets(prepared, analyses, config), config, failures)
 
 
 def analyze(trial: Trial, config: Config = Config()) -> Results:
