@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import spatial as sp
+from .bsip import Table, limb_segment, load_table
 from .kinematics import BaseMotion, check_vector, forward_kinematics
 from .model import REVOLUTE, Joint, Model, Point, Segment
 
@@ -83,13 +84,10 @@ def liu_gao(
         Joint(n[5], n[4], REVOLUTE, X, (0.0, -forearm_length, 0.0)),
         Joint(n[6], n[5], REVOLUTE, Z),
     ]
-    from .bsip import Table, load_table
-    from .models import _limb
-
     table = bsip if isinstance(bsip, Table) else load_table(bsip)
     lengths = {"upper_arm": upper_arm_length, "forearm": forearm_length, "hand": hand_length}
     segments = [
-        _limb(table, s, b, sex, body_mass, lengths[s], (0.0, 0.0, 0.0), (0.0, -1.0, 0.0))
+        limb_segment(table, s, b, sex, body_mass, lengths[s], (0.0, 0.0, 0.0), (0.0, -1.0, 0.0))
         for s, b in (("upper_arm", n[2]), ("forearm", n[4]), ("hand", n[6]))
     ]
     if ball_mass is not None:

@@ -20,7 +20,11 @@ import os
 from importlib import resources
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
+
+from .model import Segment
 
 SEXES = ("male", "female")
 AXES = ("sagittal", "transverse", "longitudinal")
@@ -268,3 +272,38 @@ def _parse_row(cells: dict[str, str], where: str) -> Row:
         cells["segment"], cells["sex"], cells["proximal"], cells["distal"], mass_fraction, com_fraction,
         radii, mass_reg, (inertia[0:3], inertia[3:6], inertia[6:9]),
     )  # fmt: skip
+
+
+# Endpoint definitions that the model's markers measure, per segment, in order of preference: the first one
+# a table has is used, and a table with none of them is refused. T-UP (on the trunk's midline at the height of
+# the shoulder joint centres) is taken as the suprasternale and T-LOW as the mid-point of the hip joint
+# centres: de Leva's trunk SUPR -> MIDH; Ae 1992's whole trunk runs to the mid-point of the greater
+# trochanters, its nearest equivalent. The arm is measured between joint centres: SHO -> ELB (de Leva
+# SJC -> EJC; Ae 1992 measures the upper arm from the acromion, the approximation Hirashima et al. made),
+# ELB -> wrist centre (EJC -> WJC), and wrist centre -> MP, the 3rd metacarpal head (WJC -> MET3, never
+# WJC -> DAC3: 79 % vs 36 % CoM in de Leva).
+SEGMENT_ENDPOINTS = {
+    "trunk": (("SUPR", "MIDH"), ("SUPR", "MIDT")),
+    "upper_arm": (("SJC", "EJC"), ("ACRO", "EJC")),
+    "forearm": (("EJC", "WJC"),),
+    "hand": (("WJC", "MET3"),),
+}
+
+
+def limb_segment(table: Table, name, body, sex, body_mass, length, proximal, direction) -> Segment:
+    """The model segment ``name`` on ``body`` scaled from ``table``, its proximal endpoint at ``proximal`` (body frame)
+    and its long axis along the unit ``direction`` (proximal -> distal): CoM at ``proximal + com direction``.
+
+    Both transverse body axes get the mean of the table's sagittal and transverse moments: which is which is
+    ambiguous for the abducted arm (and unnamed in Ae 1992); the long axis gets the longitudinal one.
+    """
+    have = {r.endpoints for r in table.rows if r.segment == name and r.sex == sex}
+    ends = next((e for e in SEGMENT_ENDPOINTS[name] if e in have), SEGMENT_ENDPOINTS[name][0])
+    with jax.ensure_compile_time_eval():  # numbers at build time, also when built inside a jit
+        p = scale_segment(table, name, sex, body_mass, length, ends)
+    d = np.asarray(direction, float)
+    Is, It, Il = np.asarray(p.inertia)
+    inertia = np.full(3, 0.5 * (Is + It))
+    inertia[np.argmax(np.abs(d))] = Il
+    com = np.asarray(proximal, float) + float(p.com) * d
+    return Segment(name, body, float(p.mass), com, np.diag(inertia))

@@ -44,7 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .bsip import Table, load_table, scale_segment
+from .bsip import Table, limb_segment, load_table
 from .model import PRISMATIC, REVOLUTE, Joint, Model, Point, Segment
 
 HIRASHIMA_DOFS = (
@@ -56,45 +56,10 @@ HIRASHIMA_MARKERS = ("T-LOW", "T-UP", "SHO", "ELB", "WR-R", "WR-U", "MP")
 SEGMENT_BODIES = {"trunk": "trunk_LR", "upper_arm": "shoulder_IE", "forearm": "elbow_PS", "hand": "wrist_UR"}
 BALL_MASS = 0.145
 
-# Endpoint definitions that the model's markers measure, per segment, in order of preference: the first one
-# a table has is used, and a table with none of them is refused. T-UP (on the trunk's midline at the height of
-# the shoulder joint centres) is taken as the suprasternale and T-LOW as the mid-point of the hip joint
-# centres: de Leva's trunk SUPR -> MIDH; Ae 1992's whole trunk runs to the mid-point of the greater
-# trochanters, its nearest equivalent. The arm is measured between joint centres: SHO -> ELB (de Leva
-# SJC -> EJC; Ae 1992 measures the upper arm from the acromion, the approximation Hirashima et al. made),
-# ELB -> wrist centre (EJC -> WJC), and wrist centre -> MP, the 3rd metacarpal head (WJC -> MET3, never
-# WJC -> DAC3: 79 % vs 36 % CoM in de Leva).
-_ENDPOINTS = {
-    "trunk": (("SUPR", "MIDH"), ("SUPR", "MIDT")),
-    "upper_arm": (("SJC", "EJC"), ("ACRO", "EJC")),
-    "forearm": (("EJC", "WJC"),),
-    "hand": (("WJC", "MET3"),),
-}
-
-
 def rot_x(a):
     """The rotation ``(3, 3)`` by ``a`` rad about X (``a`` may be traced)."""
     c, s = jnp.cos(a), jnp.sin(a)
     return jnp.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _limb(table: Table, name, body, sex, body_mass, length, proximal, direction):
-    """Segment ``name`` on ``body`` scaled from ``table``, its proximal endpoint at ``proximal`` (body frame)
-    and its long axis along the unit ``direction`` (proximal -> distal): CoM at ``proximal + com direction``.
-
-    Both transverse body axes get the mean of the table's sagittal and transverse moments: which is which is
-    ambiguous for the abducted arm (and unnamed in Ae 1992); the long axis gets the longitudinal one.
-    """
-    have = {r.endpoints for r in table.rows if r.segment == name and r.sex == sex}
-    ends = next((e for e in _ENDPOINTS[name] if e in have), _ENDPOINTS[name][0])
-    with jax.ensure_compile_time_eval():  # numbers at build time, also when built inside a jit
-        p = scale_segment(table, name, sex, body_mass, length, ends)
-    d = np.asarray(direction, float)
-    Is, It, Il = np.asarray(p.inertia)
-    inertia = np.full(3, 0.5 * (Is + It))
-    inertia[np.argmax(np.abs(d))] = Il
-    com = np.asarray(proximal, float) + float(p.com) * d
-    return Segment(name, body, float(p.mass), com, np.diag(inertia))
 
 
 def hirashima2008(
@@ -122,7 +87,7 @@ def hirashima2008(
     by Hirashima et al., a transcription with gaps; a CSV path; or a :class:`jaxthrow.bsip.Table`) for
     ``sex``, scaled by :func:`jaxthrow.bsip.scale_segment` to ``body_mass`` (kg) and the lengths, with the
     endpoint definitions the markers measure (SJC->EJC, EJC->WJC, WJC->MET3, trunk SUPR->MIDH scaled to ``h``
-    with its CoM measured from T-LOW up the trunk; see ``_ENDPOINTS``). The ball (``ball_mass`` kg, ``None``
+    with its CoM measured from T-LOW up the trunk; see :data:`jaxthrow.bsip.SEGMENT_ENDPOINTS`). The ball (``ball_mass`` kg, ``None``
     after release) is a point mass at ``ball_offset`` in the hand frame, a segment of its own on the hand's
     body.
     ``shoulder_position`` (3,): the shoulder joint centre in the trunk frame (m), in place of
@@ -176,10 +141,10 @@ def hirashima2008(
         J("wrist_UR", "wrist_FE", REVOLUTE, (1, 0, 0)),
     ]
     segments = [
-        _limb(table, "trunk", "trunk_LR", sex, body_mass, zs, (0.0, 0.0, zs), (0.0, 0.0, -1.0)),
-        _limb(table, "upper_arm", "shoulder_IE", sex, body_mass, upper_arm_length, origin, down),
-        _limb(table, "forearm", "elbow_PS", sex, body_mass, forearm_length, origin, down),
-        _limb(table, "hand", "wrist_UR", sex, body_mass, hand_length, origin, down),
+        limb_segment(table, "trunk", "trunk_LR", sex, body_mass, zs, (0.0, 0.0, zs), (0.0, 0.0, -1.0)),
+        limb_segment(table, "upper_arm", "shoulder_IE", sex, body_mass, upper_arm_length, origin, down),
+        limb_segment(table, "forearm", "elbow_PS", sex, body_mass, forearm_length, origin, down),
+        limb_segment(table, "hand", "wrist_UR", sex, body_mass, hand_length, origin, down),
     ]
     if ball_mass is not None:
         segments.append(Segment("ball", "wrist_UR", ball_mass, ball_offset, np.zeros((3, 3))))
@@ -277,4 +242,4 @@ def sample_state(model: Model):
     return q, qd, qdd
 
 
-from ._liu_gao import LIU_GAO_DOFS, liu_gao, liu_gao_from_hirashima  # noqa: E402, F401  (the 7-DOF arm)
+from ._liu_gao import LIU_GAO_DOFS, liu_gao, liu_gao_from_hirashima  # noqa: F401  (the 7-DOF arm)
