@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-all bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,11 @@ demo: $(STAMP)
 # (--dist loadfile), so that its fixtures (a pipeline run on the real pitches, say) are computed once.
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile
+
+# The same, and the slow studies that CI leaves out (`@pytest.mark.slow`: more random trees against Pinocchio,
+# the longer gradient and re-simulation studies).
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist loadfile -m "slow or not slow"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/dynamics.py

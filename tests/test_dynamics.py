@@ -17,7 +17,7 @@ from jaxthrow import _world
 from jaxthrow import dynamics as dyn
 
 N_TREES, N_STATES = 10, 20
-N_TREES_CI = 4  # trees of test_against_pinocchio in CI; the slow tier runs N_TREES more (each compiles ~15 s)
+N_TREES_CI = 2  # trees of test_against_pinocchio in CI (3-8 DOFs, branching); the slow tier runs N_TREES more
 
 
 def pin_model(model):

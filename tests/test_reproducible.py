@@ -102,7 +102,8 @@ def test_every_variable_keeps_its_units_and_long_name(folder):
     with xr.open_dataset(out / "results.nc", engine="scipy") as f:
         for k, v in f.variables.items():
             assert v.attrs.get("units") and v.attrs.get("long_name"), k
-        assert f.qd.attrs["units"] == "m/s (trunk_FB, trunk_UD, trunk_RL); rad/s (the others)"
+        assert f.qd.attrs["units"] == "rad/s (revolute DOFs); m/s (prismatic DOFs; dof_type says which)"
+        assert [str(x) for x in f.dof_type.values[:4]] == ["prismatic"] * 3 + ["revolute"]
         assert f.elbow_varus_moment.attrs["units"] == "N m" and f.time.attrs["units"] == "s"
     ds = jt.load_results(out)[0]
     for k in ds.variables:
