@@ -14,6 +14,11 @@ mass matrix). Every quantity is a tuple of scalars (:mod:`jaxthrow._scalar`), so
 operation is elementwise over the frames, and each algorithm's outputs are fused into one loop: its
 inputs are lifted (:func:`_lifted`) and its outputs packed once (:func:`_stack`).
 
+The public functions take their derivatives from the world-frame path (:func:`differentiated_as`). A caller
+that integrates many frames in sequence (the re-simulation's adjoint, :mod:`jaxthrow.simulate`) takes the
+forward dynamics' vector-Jacobian product from the scalar algorithms instead (:func:`_forward_vjp_scalars`:
+reverse mode through the RNEA, on lifted scalars, fused with the caller's own arithmetic).
+
 Body ``i``'s coordinates: its frame at ``q_i``, ``Xup_i = (R_i, p_i)`` its placement in the parent's
 (``R_i`` its axes, ``p_i`` its origin, in the parent's coordinates; model docstring). Motion vectors
 ``(w, v)``: angular velocity and the linear velocity of the body point at the frame's origin; forces
@@ -24,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import copy
 import functools
 import inspect
 import weakref
@@ -68,13 +74,7 @@ def differentiated_as(slow):
 
             g = jax.custom_jvp(fast_call)
             g.defjvp(lambda xs, ts: (fast_call(*xs), jax.jvp(lambda *ys: call(slow, *ys), xs, ts)[1]))
-            out = g(*dynamic.values())
-            if check == "raise":
-                out = eqx.error_if(out, _disagrees(dynamic["model"], known), _DISAGREES.format(fast.__name__))
-            elif check == "nan":  # checked once by assume_structure(known, models): NaN, not a wrong number
-                bad = _disagrees(dynamic["model"], known)
-                out = jax.tree_util.tree_map(lambda y: jnp.where(bad, jnp.nan, y), out)
-            return out
+            return _checked(g(*dynamic.values()), dynamic["model"], known, check, fast.__name__)
 
         @functools.wraps(fast)
         def f(*args, **kwargs):
@@ -220,6 +220,17 @@ def _structure_for(model: Model):
     return assumed, mode
 
 
+def _checked(out, model: Model, known, check, fn: str):
+    """``out`` of the function ``fn`` traced with the assumed structure ``known``, checked as ``check`` says
+    (:func:`_structure_for`): an error (``"raise"``) or NaN (``"nan"``) where the model's numbers disagree."""
+    if check == "raise":
+        return eqx.error_if(out, _disagrees(model, known), _DISAGREES.format(fn))
+    if check == "nan":  # checked once by assume_structure(known, models): NaN, not a wrong number
+        bad = _disagrees(model, known)
+        return jax.tree_util.tree_map(lambda y: jnp.where(bad, jnp.nan, y), out)
+    return out
+
+
 def _disagrees(model: Model, known) -> jax.Array:
     """Whether any of the model's numbers differs from the value ``known`` gives it."""
     bad, known = jnp.zeros((), bool), dict(known)
@@ -233,17 +244,28 @@ def _disagrees(model: Model, known) -> jax.Array:
 
 class _Numbers:
     """The model's numbers (:func:`_numbers`) as the scalar algorithms take them: an entry that the traced
-    function's :func:`structure` knows is a Python float, any other a traced scalar."""
+    function's :func:`structure` knows is a Python float, any other a traced scalar. ``given``: entries given
+    instead, ``{name: {flat index: scalar}}`` (lifted inputs of a derivative, :func:`_forward_vjp_numbers`)."""
 
-    def __init__(self, model: Model):
+    def __init__(self, model: Model, given: dict | None = None):
         self.arrays = _numbers(model)
         self.known = dict(_KNOWN.get() or ())
+        self.given = given or {}
 
     def __call__(self, name: str, *index):
         x = self.arrays[name]
+        given = self.given.get(name, {}).get(int(np.ravel_multi_index(index, x.shape)))
+        if given is not None:
+            return given
         known = self.known.get(name)
         value = None if known is None else known[np.ravel_multi_index(index, x.shape)]
         return x[index] if value is None else value
+
+    def replace(self, given: dict) -> _Numbers:
+        """These numbers with the entries ``given`` instead."""
+        out = copy.copy(self)
+        out.given = given
+        return out
 
     def vector(self, name: str, *index):
         return tuple(self(name, *index, r) for r in range(3))
@@ -263,14 +285,13 @@ def _lifted(*xs):
 
 
 def _Xup(model: Model, num: _Numbers, q):
-    """Placement ``(R_i, p_i)`` of every body in its parent's coordinates at ``q`` (not lifted; each joint's
-    sine and cosine are computed in the algorithm's fused loop).
+    """Placement ``(R_i, p_i)`` of every body in its parent's coordinates at ``q`` (lifted, indexable by DOF;
+    each joint's sine and cosine are computed in the algorithm's fused loop).
 
     Revolute: ``R = R0 Rot(a, q) = c (R0 - C) + s R0 [a]x + C`` with ``C = R0 a a^T`` (Rodrigues; the
     q-independent products formed once per model, :func:`_numbers`), ``p = p0``; prismatic: ``R = R0``,
     ``p = p0 + R0 a q``.
     """
-    (q,) = _lifted(q)
     Xup = []
     for i, kind in enumerate(model.joint_types):
         if kind == PRISMATIC:
@@ -290,6 +311,7 @@ def _Xup(model: Model, num: _Numbers, q):
 def _placed(model: Model, q):
     """The model's numbers (:class:`_Numbers`) and every body's placement at ``q`` (:func:`_Xup`)."""
     num = _Numbers(model)
+    (q,) = _lifted(q)
     return num, _Xup(model, num, q)
 
 
@@ -570,8 +592,140 @@ def _bias(model: Model, num: _Numbers, Xup, qd, base):
 def forward_dynamics(model: Model, q, qd, tau, base: BaseMotion | None = None):
     """``qdd = M^-1 (tau + V + g)`` by the tree-sparse ``L^T D L`` factorization of ``M``."""
     q, qd, tau = _vectors("forward_dynamics", model, q=q, qd=qd, tau=tau)
-    qd, tau, base = _lifted(qd, tau, base)
-    num, Xup = _placed(model, q)
+    q, qd, tau, base = _lifted(q, qd, tau, base)
+    return _stack(_forward(model, _Numbers(model), q, qd, tau, base))
+
+
+def _forward(model: Model, num: _Numbers, q, qd, tau, base=None):
+    """``M^-1 (tau - rnea(q, qd, 0))`` as a list of nq scalars; ``q``, ``qd``, ``tau`` lifted (indexable by DOF),
+    ``base`` lifted or None."""
+    Xup = _Xup(model, num, q)
     C = _inverse(model, num, Xup, qd, None, base)[0]  # -(V + g) = rnea(q, qd, 0) in one pass
     L, Dinv = _ltdl(model, _crba(model, num, Xup))
-    return _stack(_solve(model, L, Dinv, [s.sub(tau[i], C[i]) for i in range(model.nq)]))
+    return _solve(model, L, Dinv, [s.sub(tau[i], C[i]) for i in range(model.nq)])
+
+
+# Forward dynamics for a caller that writes its own derivative rule (the re-simulation's adjoint,
+# :mod:`jaxthrow.simulate`): the scalar algorithm traced with a given structure, and its vector-Jacobian product
+# by reverse mode through the same scalars, each on lifted scalars so that a caller can put it, with its own
+# arithmetic, in one fused loop (:func:`_stack`). The world-frame path's derivatives cost ~50 times the scalar
+# forward dynamics per frame, unbatched.
+
+
+def _fast_numbers(model: Model, known) -> _Numbers:
+    """The model's numbers (:class:`_Numbers`) with the structure ``known`` (:func:`structure`; None: nothing
+    folded)."""
+    with _setting(_KNOWN, known):
+        return _Numbers(model)
+
+
+def _forward_folded(model: Model, known, q, qd, tau):
+    """:func:`forward_dynamics` (no base) traced with the structure ``known`` (:func:`structure`; None: nothing
+    folded), without a derivative rule: differentiating it goes through the scalar algorithm."""
+    q, qd, tau = _lifted(q, qd, tau)
+    return _stack(_forward(model, _fast_numbers(model, known), q, qd, tau))
+
+
+def _forward_vjp_scalars(model: Model, num: _Numbers, q, qd, qdd, ct):
+    """The vector-Jacobian product of ``qdd = forward_dynamics(model, q, qd, tau)`` (no base) at its solution
+    ``qdd`` with the cotangent ``ct``, with respect to the state and the forces: ``(ct_q, ct_qd, ct_tau)``, lists
+    of lifted scalars.
+
+    ``M qdd = tau - C(q, qd)`` and ``rnea(q, qd, qdd) = M qdd + C``, so ``d qdd = M^-1 (d tau - d rnea)`` at fixed
+    ``qdd``: ``ct_tau = mu = M^-1 ct`` (``M`` symmetric) and ``(ct_q, ct_qd) = -(d rnea / d(q, qd))^T mu``, by reverse
+    mode through the scalar RNEA (the CRBA's and the RNEA's mass matrices are the same function of ``q``)."""
+    Xup = _Xup(model, num, q)
+    L, Dinv = _ltdl(model, _crba(model, num, Xup))
+    mu = _solve(model, L, Dinv, ct)
+    tau = lambda q, qd: _inverse(model, num, _Xup(model, num, q), qd, qdd, None)[0]
+    _, vjp = jax.vjp(tau, q, qd)
+    cq, cqd = vjp([s.neg(m) for m in mu])
+    return cq, cqd, mu
+
+
+def _forward_vjp_numbers(model: Model, known, numbers: dict, values, q, qd, qdd, mu):
+    """The cotangents of the model's numbers in the vector-Jacobian product of one frame's forward dynamics (no
+    base), at its solution ``qdd``, with ``mu = M^-1 ct`` (the forces' cotangent, :func:`_forward_vjp_scalars`):
+    ``-d(mu^T (M qdd + C)) / d theta`` at fixed ``mu``, ``qdd``, for the entries ``theta`` of ``numbers``
+    (``{name: flat indices}``, :func:`_numbers_of`) whose values are ``values (n,)``, in that order, ``(n,)``.
+
+    ``M`` is the CRBA's and ``C = rnea(q, qd, 0)`` the RNEA's, as the forward dynamics computes them, so the
+    cotangents are exact in every direction (an asymmetric inertia, axes off unit length); reverse mode through
+    the scalar algorithms, the entries inputs (lifted, never folded), the other numbers with the structure
+    ``known``. One frame of arrays; ``values`` batched with the frames under ``vmap`` (their cotangents then are
+    per frame, to be summed)."""
+    num = _fast_numbers(model, known)
+    q, qd, qdd, mu, values = ([x[i] for i in range(x.shape[0])] for x in _lifted(q, qd, qdd, mu, values))
+    keys = [(n, i) for n, index in numbers.items() for i in index]
+    given: dict = {}
+    for (n, i), x in zip(keys, values):
+        given.setdefault(n, {})[i] = x
+
+    def work(given):  # mu^T (M qdd + C)
+        nm = num.replace(given)
+        Xup = _Xup(model, nm, q)
+        C = _inverse(model, nm, Xup, qd, None, None)[0]
+        H = _crba(model, nm, Xup)
+        out = s.ZERO
+        for i in range(model.nq):
+            out = s.add(out, s.mul(mu[i], C[i]))
+            out = s.add(out, s.mul(H[i, i], s.mul(mu[i], qdd[i])))
+            for j in _ancestors(model, i):  # M_ij = M_ji
+                out = s.add(out, s.mul(H[i, j], s.add(s.mul(mu[i], qdd[j]), s.mul(mu[j], qdd[i]))))
+        return out
+
+    _, vjp = jax.vjp(work, given)
+    (cn,) = vjp(s.neg(s.lift(jnp.ones(()))))
+    return _stack([cn[n][i] for n, i in keys])
+
+
+def _number_values(model: Model, numbers: dict):
+    """The entries ``numbers`` (``{name: flat indices}``) of the model's numbers, in that order, ``(n,)``."""
+    arrays = _numbers(model)
+    return jnp.concatenate([jnp.zeros(0)] + [arrays[n].ravel()[np.asarray(i)] for n, i in numbers.items()])
+
+
+def _scattered(model: Model, numbers: dict, values) -> dict:
+    """``values (n,)``, the entries ``{name: flat indices}`` in that order, as a dict of arrays of the numbers'
+    shapes (of all numbers, zero elsewhere)."""
+    out = {n: jnp.zeros_like(x) for n, x in _numbers(model).items()}
+    k = 0
+    for n, index in numbers.items():
+        out[n] = out[n].ravel().at[np.asarray(index)].set(values[k : k + len(index)]).reshape(out[n].shape)
+        k += len(index)
+    return out
+
+
+def _numbers_of(model: Model, leaves) -> dict[str, tuple[int, ...]]:
+    """Which of the model's numbers (:func:`_numbers`) depend on its array leaves flagged in ``leaves`` (a pytree
+    of bools of the model's structure): for each array of numbers, the flat indices of the entries that do (none:
+    absent). The nonzero pattern of the Jacobian at generic values (random, of the model's shapes), so the
+    structural zeros (the massless bodies' inertias) are not taken for dependencies, nor an accidental zero."""
+    flat, tree = jax.tree_util.tree_flatten(model)
+    flags = tuple(bool(f) for f in jax.tree_util.tree_leaves(leaves))
+    key = (tree, tuple(np.shape(x) for x in flat), flags)
+    if key not in _DEPENDENCIES:
+        rng = np.random.default_rng(0)
+        wrt = [i for i, f in enumerate(flags) if f]
+
+        def numbers_at(*x):
+            leaves = list(generic)
+            for i, xi in zip(wrt, x):
+                leaves[i] = xi
+            return _numbers(tree.unflatten(leaves))
+
+        dep = {}
+        with jax.ensure_compile_time_eval():
+            generic = [jnp.asarray(rng.uniform(0.5, 1.5, np.shape(x))) for x in flat]
+            if wrt:
+                J = jax.jacfwd(numbers_at, argnums=tuple(range(len(wrt))))(*(generic[i] for i in wrt))
+                for name, parts in J.items():
+                    size = int(np.prod(jnp.shape(_numbers(model)[name])))
+                    hit = sum(np.abs(np.asarray(j)).reshape(size, -1).sum(axis=1) for j in parts)
+                    if np.any(hit):
+                        dep[name] = tuple(int(k) for k in np.flatnonzero(hit))
+        _DEPENDENCIES[key] = dep
+    return _DEPENDENCIES[key]
+
+
+_DEPENDENCIES: dict = {}

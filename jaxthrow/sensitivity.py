@@ -28,13 +28,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .dynamics import bias_terms, crba, rnea
+from .dynamics import assume_structure, bias_terms, crba, rnea, structure
 from .ik import inverse_kinematics
 from .kinematics import marker_positions
 from .model import Model
 from .models import release_ball
 from .pipeline import RESIM_DT, clinical_moments
-from .signal import filtfilt, spline_eval, spline_fit
+from .signal import Spline, filtfilt, spline_eval, spline_fit
 from .simulate import resimulate
 
 INERTIAL_SEGMENTS = ("trunk", "upper_arm", "forearm", "hand")
@@ -134,9 +134,9 @@ def perturb_torques(t, tau, dof, amplitude, shift_s, width_s: float = 0.02, cent
     t = jnp.asarray(t, dtype=float)
     tau = jnp.asarray(tau, dtype=float)
     spline = spline_fit(t, tau[:, dofs])
-    cols = jnp.arange(n)
-    shifted = spline_eval(spline, t[:, None] - d)[:, cols, cols]  # (T, n): column k at t - d_k
-    here = spline_eval(spline, t[:, None] - jnp.zeros(n))[:, cols, cols]
+    column = jax.vmap(lambda c, t: spline_eval(Spline(spline.t, c), t), in_axes=(2, 1), out_axes=1)
+    shifted = column(spline.c, t[:, None] - d)  # (T, n): column k at t - d_k
+    here = column(spline.c, jnp.broadcast_to(t[:, None], (len(t), n)))  # the same, at t known before the run
     w = jnp.exp(-0.5 * ((t[:, None] - c) / s) ** 2)
     return tau.at[:, dofs].add(w * ((1 + a) * shifted - here))
 
@@ -163,12 +163,20 @@ def _speed_of(model, factors, amplitude, shift, inputs, width_s, centre_s, t_sta
     return release_speed(scale_model(model, factors), inputs.t, tau, inputs.q0, inputs.qd0, t_start, 0.0, dt)
 
 
+_ARRAYS = ("segment_mass", "segment_com", "segment_inertia", "joint_position", "marker_offset")
+
+
 @eqx.filter_jit
-def _gradients(model, t: tuple, tau, q0, qd0, width_s, centre_s, t_start: float, dt: float):
+def _gradients(model, t: tuple, tau, q0, qd0, width_s, centre_s, t_start: float, dt: float, known):
     inputs = Inputs(np.asarray(t), tau, q0, qd0)
     z = jnp.zeros(model.nq)
-    f = lambda *p: _speed_of(*p, inputs, width_s, centre_s, t_start, dt)
-    return jax.value_and_grad(f, argnums=(0, 1, 2, 3))(model, Factors.ones(), z, z)
+    # Only the arrays reported are differentiated (the others are folded where 0 or +-1, as the forward pass's).
+    spec = eqx.tree_at(lambda m: [getattr(m, n) for n in _ARRAYS], jax.tree.map(lambda _: False, model),
+                       [True] * len(_ARRAYS))  # fmt: skip
+    arrays, rest = eqx.partition(model, spec)
+    f = lambda m, *p: _speed_of(eqx.combine(m, rest), *p, inputs, width_s, centre_s, t_start, dt)
+    with assume_structure(known):  # the model's structure, known before the trace (the model is traced here)
+        return jax.value_and_grad(f, argnums=(0, 1, 2, 3))(arrays, Factors.ones(), z, z)
 
 
 def release_speed_gradients(model: Model, inputs: Inputs, width_s=0.02, centre_s=-0.01, dt: float = RESIM_DT
@@ -178,7 +186,7 @@ def release_speed_gradients(model: Model, inputs: Inputs, width_s=0.02, centre_s
     ``(nq,)``) of :func:`perturb_torques`. One compilation per window."""
     t = tuple(float(x) for x in np.asarray(inputs.t))
     v, (gm, gf, ga, gs) = _gradients(model, t, inputs.tau, inputs.q0, inputs.qd0, jnp.asarray(width_s, float),
-                                     jnp.asarray(centre_s, float), t[0], float(dt))  # fmt: skip
+                                     jnp.asarray(centre_s, float), t[0], float(dt), structure(model))  # fmt: skip
     return ReleaseSpeedGradients(v, gm.segment_mass, gm.segment_com, gm.segment_inertia, gm.joint_position,
                                  gm.marker_offset, gf, ga, gs)  # fmt: skip
 

@@ -77,6 +77,26 @@ def test_model_array_gradient_vs_fd(pitch, inputs, grads):
     )
 
 
+def test_zero_and_asymmetric_entries_vs_fd(pitch, inputs, grads):
+    """The model's entries that are 0 (folded in the forward pass) and an asymmetric change of an inertia tensor:
+    the gradient along them against central differences (one direction through all of them)."""
+    m = pitch.model
+    fa, ua = m.segment_index("forearm"), m.segment_index("upper_arm")
+    arrays = ("segment_com", "segment_inertia", "joint_position")
+    zero = (jnp.zeros_like(m.segment_com).at[fa, 0].set(0.3).at[ua, 2].set(-0.2),  # 0 in the model
+            jnp.zeros_like(m.segment_inertia).at[fa, 0, 1].set(0.02).at[ua, 2, 0].set(-0.01),  # asymmetric
+            jnp.zeros_like(m.joint_position).at[m.dof_index("wrist_FE"), 2].set(0.4))  # fmt: skip
+    for a, d in zip(arrays[::2], zero[::2]):
+        assert jnp.all(getattr(m, a)[jnp.nonzero(d)] == 0)
+
+    def f(h):
+        return speed(eqx.tree_at(lambda m: [getattr(m, a) for a in arrays], m,
+                                 [getattr(m, a) + h * d for a, d in zip(arrays, zero)]), inputs)  # fmt: skip
+
+    g = sum(float(jnp.sum(getattr(grads, a) * d)) for a, d in zip(arrays, zero))
+    assert g == pytest.approx(central(f, 1e-6), rel=1e-6)
+
+
 @pytest.mark.parametrize("dof", ["shoulder_IE", "elbow_EF"])
 def test_torque_gradients_vs_fd_and_rerun(pitch, inputs, grads, dof):
     i = pitch.model.dof_index(dof)

@@ -10,6 +10,7 @@ import pytest
 import jaxthrow as jt
 from jaxthrow import synthetic
 from jaxthrow.model import PRISMATIC, REVOLUTE
+from jaxthrow.signal import spline_eval, spline_fit
 from jaxthrow.simulate import marker_errors_mm, resimulate
 
 
@@ -171,3 +172,74 @@ def test_bad_arguments():
         resimulate(*args, 0.0, 0.1, 1e-3, interpolation="cubic")
     with pytest.raises(ValueError, match="'q_sim'"):
         marker_errors_mm(model, ARM_Q0[:2], ARM_Q0)
+
+
+def _reference_resimulation(model, t, tau, q0, qd0, t_start, t_end, dt):
+    """RK4 as the re-simulation computed it before its adjoint (issue 18): a checkpointed scan of steps through
+    :func:`jaxthrow.forward_dynamics`, whose derivatives come from the world-frame path. Final state, and qdd at
+    the start of every step."""
+    n = round((t_end - t_start) / dt)
+    times = t_start + 0.5 * dt * np.arange(2 * n + 1)
+    tau_t = spline_eval(spline_fit(jnp.asarray(t), tau), jnp.asarray(times))
+    f = lambda q, qd, tau: jt.forward_dynamics(model, q, qd, tau)
+
+    @jax.checkpoint
+    def step(state, taus):
+        q, qd = state
+        t1, t2, t3 = taus
+        k1 = f(q, qd, t1)
+        k2 = f(q + dt / 2 * qd, qd + dt / 2 * k1, t2)
+        k3 = f(q + dt / 2 * (qd + dt / 2 * k1), qd + dt / 2 * k2, t2)
+        k4 = f(q + dt * (qd + dt / 2 * k2), qd + dt * k3, t3)
+        q = q + dt / 6 * (qd + 2 * (qd + dt / 2 * k1) + 2 * (qd + dt / 2 * k2) + (qd + dt * k3))
+        return (q, qd + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)), k1
+
+    (q, qd), qdd = jax.lax.scan(step, (q0, qd0), (tau_t[0:-1:2], tau_t[1::2], tau_t[2::2]))
+    return q, qd, qdd
+
+
+@pytest.mark.slow  # ~30 s: the reference's world-frame derivatives compile slowly, even on the arm
+def test_adjoint_matches_the_reference_gradients():
+    """The discrete adjoint's gradients (every array of the model the world-frame path differentiates exactly,
+    the forces, the initial state; outputs at the end and along the way) equal those of reverse mode through
+    the reference RK4 (:func:`_reference_resimulation`), to round-off."""
+    model = _arm()
+    sel = np.asarray(ARM_T) <= 1e-12  # the samples of the window, so that both splines pass the same ones
+    t, tau = ARM_T[sel], _arm_torques(ARM_T[sel])
+    w = jnp.array([0.3, -1.2, 0.7])
+
+    def new(model, tau, q0, qd0):
+        sim = resimulate(model, t, tau, q0, qd0, -0.2, 0.0, 2e-3)
+        return jnp.sum(w * sim.q[-1]) + 0.1 * jnp.sum(w * sim.qd[-1]) + 1e-3 * jnp.sum(sim.qdd[:-1] * w)
+
+    def ref(model, tau, q0, qd0):
+        q, qd, qdd = _reference_resimulation(model, t, tau, q0, qd0, -0.2, 0.0, 2e-3)
+        return jnp.sum(w * q) + 0.1 * jnp.sum(w * qd) + 1e-3 * jnp.sum(qdd * w)
+
+    args = (model, tau, ARM_Q0, ARM_QD0)
+    (v, g), (v_ref, g_ref) = (jax.value_and_grad(f, argnums=(0, 1, 2, 3))(*args) for f in (new, ref))
+    assert float(v) == pytest.approx(float(v_ref), rel=1e-12)
+    for name in ("segment_mass", "segment_com", "segment_inertia", "joint_position", "gravity"):
+        a, b = getattr(g[0], name), getattr(g_ref[0], name)
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(b))), err_msg=name)
+    for a, b in zip(g[1:], g_ref[1:]):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(b))))
+
+
+def test_axis_and_rotation_gradients_vs_fd():
+    """The joints' axes and rotations: the adjoint differentiates the computed function in every direction
+    (through the whole scalar forward dynamics), against central differences; also an entry that is 0."""
+    model, t = _arm(), ARM_T
+    tau = _arm_torques(t)
+    da = jnp.array([[0.0, 0.3, -0.2], [0.1, 0.0, 0.4], [0.2, -0.1, 0.0]])  # axis (0, 0, 1)'s zero entries too
+    dR = jnp.array([[0.0, 0.2, 0.0], [-0.1, 0.0, 0.3], [0.0, 0.1, 0.05]])
+
+    def speed(x):
+        m = eqx.tree_at(lambda m: (m.joint_axis, m.joint_rotation), model,
+                        (model.joint_axis + x[0] * da, model.joint_rotation + x[1] * dR[None]))  # fmt: skip
+        return _hand_speed(m, resimulate(m, t, tau, ARM_Q0, ARM_QD0, -0.2, 0.0, 1e-3))
+
+    g = jax.jit(jax.grad(speed))(jnp.zeros(2))
+    f = jax.jit(speed)
+    fd = [_fd(lambda h, k=k: f(jnp.zeros(2).at[k].set(h)), 0.0, 1e-6) for k in range(2)]
+    np.testing.assert_allclose(g, fd, rtol=1e-6)

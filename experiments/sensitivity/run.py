@@ -1,239 +1,308 @@
-"""Sensitivity of the synthetic fastball: what release speed depends on, how BSIP uncertainty moves peak
-torques and induced-acceleration shares, and the torque change that buys most speed per elbow varus load.
+"""Sensitivity of release speed and of the joint loads, on the synthetic fastball and the three bundled real
+pitches: what release speed depends on (segment parameters, each torque's amplitude and timing), how BSIP
+uncertainty moves the peak moments and the induced-acceleration shares, and the torque timing that most raises
+release speed at a fixed peak elbow varus (``optimize.py``, run after this script).
 
-    XLA_FLAGS="--xla_cpu_use_fusion_emitters=false --xla_cpu_multi_thread_eigen=false" \
-        python experiments/sensitivity/run.py [--quick]
+    .venv/bin/python experiments/sensitivity/run.py [--quick]
 
-Writes ``experiments/sensitivity/RESULTS.md`` and ``sensitivity.png`` beside this file.
+The real pitches: the default configuration (:class:`jaxthrow.Config`), stages 1-8 by
+:func:`jaxthrow.pipeline.prepare` and :func:`jaxthrow.pipeline.run_prepared`, so each pitch keeps its calibrated
+subject model; release speed is re-simulated under the inverse-dynamics forces of the fitted motion
+(:func:`jaxthrow.sensitivity.simulation_inputs`). Writes ``results.pkl``, ``RESULTS.md`` and
+``sensitivity.png`` beside this file (``optimize.py`` adds its section and panel).
 """
 
 from __future__ import annotations
 
 import argparse
+import pickle
 import sys
 import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-from matplotlib.ticker import MaxNLocator
-import optax
 
+from jaxthrow import Config, pipeline, read_c3d
 from jaxthrow import sensitivity as S
-from jaxthrow.pipeline import clinical_moments
-from jaxthrow.simulate import resimulate
-from jaxthrow.synthetic import synthetic_pitch
+from jaxthrow.io import bundled_trials
+from jaxthrow.results import trial_name
+from jaxthrow.synthetic import lab_model, synthetic_pitch
 
 HERE = Path(__file__).parent
 SEG = S.INERTIAL_SEGMENTS
+FIELDS = ("mass", "com", "inertia", "length")
 WIDTH, CENTRE = 0.01, -0.01  # torque window (s): the last 20 ms before release
-START = -0.02  # s: the re-simulation window of the gradients and the optimization
+START = -0.02  # s: the re-simulation window of the gradients reported per DOF and segment
 STARTS = (-0.02, -0.05, -0.15)  # windows compared: open-loop sensitivity grows fast with the window
-OPT_DOFS = ("trunk_LR", "shoulder_IE", "elbow_EF", "wrist_FE")
-MAX_AMPLITUDE, MAX_SHIFT = 0.1, 0.005  # the optimized changes: at most +-10 % torque, +-5 ms
-
-
-NOTES = """
-## Notes
-
-* The synthetic hand speed peaks at ~43 m/s 8 ms before release and falls fast after it (see
-  `jaxthrow.synthetic`): the optimizer's bounded change (proximal torques ~3-4 ms earlier, distal later) reaches
-  43.1 m/s by moving that peak to release, and lowers peak varus on the way, so the varus budget never binds on this
-  pitch. A real pitch is needed for the coach's trade-off; the machinery (penalty, bounds, optax) is in `run.py`.
-* Gradients of open-loop re-simulations longer than ~50 ms are exact but describe an unstable system (first
-  table): use short windows, or a feedback model, before reading them as effects.
-* BSIP Monte-Carlo: first-order std within 4 % of the sampled std for every quantity; peak moments move ~1.7 %
-  (1 SD), induced-acceleration shares by < 0.011.
-* Not done: the bundled real pitches (`jaxthrow.analyze` results -> `simulation_inputs(model, t, q)` and
-  `outcome`), left for lack of time.
-* Run with `XLA_FLAGS=--xla_cpu_use_fusion_emitters=false` (compile of the reverse pass ~35 s instead of ~63 s
-  here). The Monte-Carlo keeps one execution in flight and differentiates the induced-acceleration solve with one
-  factorization (`sensitivity._solve`): jax's own Cholesky JVP under `jacfwd` deadlocked XLA's CPU runtime at 0 %
-  CPU intermittently on this jax 0.10.2 (also with `--xla_cpu_multi_thread_eigen=false`).
-"""
+MC_WINDOW = (-0.15, 0.0)  # s, the Monte-Carlo's frames (2000 Hz)
+SHARE_DOFS = ("shoulder_IE", "elbow_EF")
 
 
 def log(msg):
     print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
 
 
-def optimize(model, inputs, dofs, budget, steps, t_start):
-    """Adam on the amplitude and shift of ``dofs``: maximise release speed with peak elbow varus (over the
-    window) at most ``budget`` N m above nominal (quadratic penalty), the changes bounded (tanh) to
-    ``MAX_AMPLITUDE`` and ``MAX_SHIFT``, with a small ridge on their parameters."""
-    idx = np.array([model.dof_index(d) for d in dofs])
-
-    def outcome(p):
-        a, d = MAX_AMPLITUDE * jnp.tanh(p["a"]), MAX_SHIFT * jnp.tanh(p["d"])  # bounded changes
-        tau = S.perturb_torques(inputs.t, inputs.tau, idx, a, d, WIDTH, CENTRE)
-        sim = resimulate(model, inputs.t, tau, inputs.q0, inputs.qd0, t_start=t_start, t_end=0.0)
-        v = S.hand_speed(model, sim.q[-1], sim.qd[-1])
-        varus = jax.vmap(lambda q, qd, qdd: clinical_moments(model, q, qd, qdd)[0])(sim.q, sim.qd, sim.qdd)
-        return v, jnp.max(varus)
-
-    zero = {"a": jnp.zeros(len(idx)), "d": jnp.zeros(len(idx))}
-    v0, m0 = jax.jit(outcome)(zero)
-
-    @jax.jit
-    def loss_grad(p):
-        def loss(p):
-            v, m = outcome(p)
-            over = jax.nn.relu(m - m0 - budget)
-            return -v + over**2 + 0.1 * (jnp.sum(p["a"] ** 2) + jnp.sum(p["d"] ** 2))
-
-        return jax.value_and_grad(loss)(p)
-
-    opt = optax.adam(0.02)
-    p, state = zero, opt.init(zero)
-    for _ in range(steps):
-        _, g = loss_grad(p)
-        u, state = opt.update(g, state, p)
-        p = optax.apply_updates(p, u)
-    v, m = jax.jit(outcome)(p)
-    return {"a": MAX_AMPLITUDE * np.tanh(p["a"]), "d": 1e3 * MAX_SHIFT * np.tanh(p["d"]), "v": float(v), "varus": float(m),
-            "v0": float(v0), "varus0": float(m0)}  # fmt: skip
+def pitches(names=None):
+    """``[(name, model, t, q, qd, qdd)]``: the synthetic fastball (its exact motion, on the thrower the demo
+    samples, :func:`jaxthrow.synthetic.lab_model`) and the bundled real pitches (the default pipeline's fitted
+    motion on its grid, the calibrated subject model); ``names``: only those (``"synthetic"``, ``"3034_1"``, ...)."""
+    out = []
+    if names is None or "synthetic" in names:
+        p = synthetic_pitch(model=lab_model())
+        out.append(("synthetic", p.model, np.asarray(p.t), *(np.asarray(x) for x in (p.q, p.qd, p.qdd))))
+    trials = [tr for tr in map(read_c3d, bundled_trials()) if names is None or trial_name(tr) in names]
+    if trials:
+        prepared = [pipeline.prepare(tr, Config()) for tr in trials]
+        for pr, a in zip(prepared, pipeline.run_prepared(prepared, Config())):
+            out.append((trial_name(pr.trial), pr.model, *(np.asarray(x) for x in (a.t, a.q, a.qd, a.qdd))))
+    return out
 
 
-def main(quick=False):
-    pitch = synthetic_pitch()
-    model = pitch.model
-    t = np.asarray(pitch.t)
-    lines = ["# Sensitivity studies on the synthetic fastball", ""]
-
-    # 1-2. Release speed and its gradients, re-simulated from each of STARTS.
-    gs, t_grad = {}, {}
+def study(name, model, t, q, qd, qdd, n_mc):
+    """Release speed and its gradients from each of :data:`STARTS`, and the BSIP Monte-Carlo, of one pitch."""
+    res = {"name": name, "dof_names": model.dof_names, "grads": {}}
     for st in STARTS:
         t0 = time.perf_counter()
-        gs[st] = jax.block_until_ready(
-            S.release_speed_gradients(
-                model, S.simulation_inputs(model, t, pitch.q, t_start=st), WIDTH, CENTRE
-            )
-        )
-        t_grad[st] = time.perf_counter() - t0
+        g = S.release_speed_gradients(model, S.simulation_inputs(model, t, q, t_start=st), WIDTH, CENTRE)
+        res["grads"][st] = jax.tree.map(np.asarray, g)
         log(
-            f"from {1e3 * st:.0f} ms: release speed {float(gs[st].speed):.3f} m/s, gradients in {t_grad[st]:.1f} s"
+            f"{name}: from {1e3 * st:.0f} ms, release speed {float(g.speed):.3f} m/s ({time.perf_counter() - t0:.0f} s)"
         )
-    g = gs[START]
-    v = float(g.speed)
-    lines += [(f"Release (MP) speed by RK4 re-simulation under the inverse-dynamics forces: **{v:.3f} m/s**. "
-               "Gradients by one reverse pass per window (compile included: "
-               + ", ".join(f"{1e3 * st:.0f} ms: {t_grad[st]:.0f} s" for st in STARTS) + ")."), "",
-              ("Open-loop sensitivity grows fast with the length of the re-simulation (the chain under fixed torques "
-              "is unstable): the largest |elasticity| of release speed to any segment factor, and the largest "
-              "|dv| per +10 % of any DOF's torque in the window, by start of the re-simulation:"), "",
-              "| start (ms) | max abs elasticity | max abs dv per +10 % torque (m/s) |", "|---|---|---|"]  # fmt: skip
-    for st in STARTS:
-        e = max(float(jnp.max(jnp.abs(x))) for x in gs[st].factors[:4]) / float(gs[st].speed)
-        lines.append(f"| {1e3 * st:.0f} | {e:.3g} | {0.1 * float(jnp.max(jnp.abs(gs[st].amplitude))):.3g} |")
-    lines += ["", (f"## Which segment parameters matter (re-simulation from {1e3 * START:.0f} ms; elasticity: "
-              "% change of release speed per +1 % factor)"), "",
-              "| segment | mass | CoM offset | inertia | length |", "|---|---|---|---|---|"]  # fmt: skip
-    for k, s in enumerate(SEG):
-        e = [float(getattr(g.factors, f)[k]) / v for f in ("mass", "com", "inertia", "length")]
-        lines.append(f"| {s} | " + " | ".join(f"{x:+.3f}" for x in e) + " |")
-    lines += ["", f"## Torque amplitude and timing (window centre {1e3 * CENTRE:.0f} ms, width {1e3 * WIDTH:.0f} ms)",
-              "", "| DOF | dv per +10 % torque (m/s) | dv per 1 ms later (m/s) |", "|---|---|---|"]  # fmt: skip
-    order = np.argsort(-np.abs(np.asarray(g.amplitude)))
-    for i in order:
-        lines.append(
-            f"| {model.dof_names[i]} | {0.1 * float(g.amplitude[i]):+.3f} | {1e-3 * float(g.shift[i]):+.3f} |"
-        )
-
-    # 4. BSIP Monte-Carlo (-150 .. 0 ms, 2000 Hz).
-    sel = (t >= -0.15 - 1e-9) & (t <= 1e-9)
-    args = (t[sel], pitch.q[sel], pitch.qd[sel], pitch.qdd[sel])
-    n = 200 if quick else 1000
+    k = int(np.argmin(np.abs(t)))
+    res["hand_speed"] = float(S.hand_speed(model, q[k], qd[k]))  # the fitted motion's, at release
+    sel = (t >= MC_WINDOW[0] - 1e-9) & (t <= MC_WINDOW[1] + 1e-9)
     t0 = time.perf_counter()
-    u = S.bsip_uncertainty(model, *args, jax.random.key(0), n=n)
-    jax.block_until_ready(u)
-    t_mc = time.perf_counter() - t0
-    log(f"Monte-Carlo of {n} models in {t_mc:.1f} s")
-    nom, std, lin = u.nominal, u.std, u.linear_std
-    lines += ["", (f"## BSIP uncertainty: {n} models, uniform factors +-5 % mass, +-2 % CoM offset, +-10 % inertia "
-                   f"per segment, independent ({t_mc:.0f} s including compilation)"), "",
-              "| quantity | nominal | MC std | first-order std | MC std / nominal |", "|---|---|---|---|---|"]  # fmt: skip
-    rows = [("peak elbow varus moment (N m)", nom.peak_varus, std.peak_varus, lin.peak_varus),
-            ("peak shoulder IR moment (N m)", nom.peak_internal, std.peak_internal, lin.peak_internal)]  # fmt: skip
+    u = S.bsip_uncertainty(model, t[sel], q[sel], qd[sel], qdd[sel], jax.random.key(0), n=n_mc)
+    res["mc"] = jax.tree.map(np.asarray, u)
+    res["mc_n"] = n_mc
+    log(f"{name}: Monte-Carlo of {n_mc} models ({time.perf_counter() - t0:.0f} s)")
+    return res
+
+
+def elasticity(g):
+    """``{field: (4,)}``: % change of release speed per +1 % of each segment factor."""
+    return {f: np.asarray(getattr(g.factors, f)) / float(g.speed) for f in FIELDS}
+
+
+def write(results):
+    names = [r["name"] for r in results]
+    dofs = results[0]["dof_names"]
+    head = "| | " + " | ".join(names) + " |"
+    rule = "|---|" + "---|" * len(names)
+    L = ["# Sensitivity studies: the synthetic fastball and the three bundled real pitches", ""]
+    L += [("Real pitches: the default configuration (de Leva BSIP, lab-marker calibration, per-frame IK), each with "
+           "its calibrated subject model; synthetic: the fastball's exact motion on the thrower the demo samples "
+           "(`synthetic.lab_model`). Release (MP) speed is re-simulated "
+           "by RK4 (0.25 ms) under the inverse-dynamics forces of the motion, from the window's start to release; "
+           "every gradient is one reverse pass of `sensitivity.release_speed_gradients` (exact: the tests check it "
+           "against central differences). The torque perturbations act in a Gaussian window centred "
+           f"{1e3 * CENTRE:.0f} ms before release, {1e3 * WIDTH:.0f} ms wide (s.d.)."), ""]  # fmt: skip
+    L += ["## Release speed and the length of the re-simulation", "",
+          ("Open-loop sensitivity grows fast with the window (the chain under fixed torques is unstable): "
+           "largest |elasticity| of release speed to any segment factor, and largest |dv| per +10 % of one DOF's "
+           "torque in the window."), "",
+          "| pitch | hand speed at release (m/s) | re-simulated from -20 ms | " +
+          " | ".join(f"max abs elasticity, {1e3 * s:.0f} ms" for s in STARTS) + " | " +
+          " | ".join(f"max abs dv / +10 % (m/s), {1e3 * s:.0f} ms" for s in STARTS) + " |",
+          "|---|---|---|" + "---|" * (2 * len(STARTS))]  # fmt: skip
+    for r in results:
+        e = [max(np.max(np.abs(x)) for x in elasticity(r["grads"][s]).values()) for s in STARTS]
+        dv = [0.1 * np.max(np.abs(r["grads"][s].amplitude)) for s in STARTS]
+        L.append(f"| {r['name']} | {r['hand_speed']:.2f} | {float(r['grads'][START].speed):.2f} | "
+                 + " | ".join(f"{x:.3g}" for x in e) + " | " + " | ".join(f"{x:.3g}" for x in dv) + " |")  # fmt: skip
+    L += ["", (f"## Which segment parameters matter (re-simulation from {1e3 * START:.0f} ms; elasticity: % change "
+               "of release speed per +1 % of the factor)"), "", "| segment, factor | " + " | ".join(names) + " |",
+          rule]  # fmt: skip
+    el = [elasticity(r["grads"][START]) for r in results]
+    for k, sname in enumerate(SEG):
+        for f in FIELDS:
+            L.append(f"| {sname}, {f} | " + " | ".join(f"{e[f][k]:+.3f}" for e in el) + " |")
+    L += ["", (f"## Torque amplitude and timing (re-simulation from {1e3 * START:.0f} ms): dv (m/s) per +10 % of "
+               "the DOF's torque in the window / per 1 ms later"), "", head.replace("| |", "| DOF |"), rule]  # fmt: skip
+    g0 = [r["grads"][START] for r in results]
+    order = np.argsort(-np.max([np.abs(g.amplitude) for g in g0], axis=0))
+    for i in order:
+        L.append(f"| {dofs[i]} | " + " | ".join(f"{0.1 * g.amplitude[i]:+.2f} / {1e-3 * g.shift[i]:+.2f}"
+                                               for g in g0) + " |")  # fmt: skip
+    n = results[0]["mc_n"]
+    L += ["", (f"## BSIP uncertainty: {n} models per pitch, uniform factors +-5 % mass, +-2 % CoM offset, "
+               "+-10 % inertia per segment, independent; inverse dynamics over "
+               f"{1e3 * MC_WINDOW[0]:.0f} .. {1e3 * MC_WINDOW[1]:.0f} ms"), "",
+          "Nominal value, and the Monte-Carlo standard deviation as % of it (first-order estimate in brackets):", "",
+          head.replace("| |", "| quantity |"), rule]  # fmt: skip
+    rows = [("peak elbow varus moment (N m)", lambda o: o.peak_varus),
+            ("peak shoulder IR moment (N m)", lambda o: o.peak_internal)]  # fmt: skip
     for d in ("trunk_LR", "shoulder_IE", "elbow_EF", "wrist_FE"):
-        i = model.dof_index(d)
-        rows.append((f"peak abs tau {d} (N m)", nom.peak_torque[i], std.peak_torque[i], lin.peak_torque[i]))
-    for a, b, c, d in rows:
-        lines.append(
-            f"| {a} | {float(b):.1f} | {float(c):.2f} | {float(d):.2f} | {100 * float(c) / float(b):.2f} % |"
-        )
-    names = model.dof_names + ("V", "g")
-    lines += ["", ("Induced-acceleration shares (contribution / sum of |contributions|, -150 .. 0 ms) of the largest "
-                   "sources of shoulder IR and elbow extension velocity:"), "",
-              "| target DOF | source | nominal share | MC std | first-order std |", "|---|---|---|---|---|"]  # fmt: skip
-    for d in ("shoulder_IE", "elbow_EF"):
-        i = model.dof_index(d)
-        for j in np.argsort(-np.abs(np.asarray(nom.share[i])))[:4]:
-            lines.append(f"| {d} | {names[j]} | {float(nom.share[i, j]):+.3f} | {float(std.share[i, j]):.4f} | "
-                         f"{float(lin.share[i, j]):.4f} |")  # fmt: skip
-    flips = int(np.sum(np.argmax(np.abs(np.asarray(u.samples.share)), axis=2)
-                       != np.argmax(np.abs(np.asarray(nom.share)), axis=1)[None]))  # fmt: skip
-    lines += [
-        "",
-        f"Largest source of any DOF's velocity changed in {flips} of {n * model.nq} (model, DOF) cases.",
-    ]
+        i = dofs.index(d)
+        rows.append((f"peak abs tau {d} (N m)", lambda o, i=i: o.peak_torque[i]))
+    for label, get in rows:
+        cells = []
+        for r in results:
+            nom, sd, lin = (float(get(getattr(r["mc"], k))) for k in ("nominal", "std", "linear_std"))
+            cells.append(f"{nom:.1f}: {100 * sd / nom:.2f} % ({100 * lin / nom:.2f} %)")
+        L.append(f"| {label} | " + " | ".join(cells) + " |")
+    sources = dofs + ("V", "g")
+    L += ["", ("Induced-acceleration shares (contribution / sum of |contributions|) of the three largest sources of "
+               "shoulder IR and elbow extension velocity: nominal +- Monte-Carlo s.d."), "",
+          head.replace("| |", "| target |"), rule]  # fmt: skip
+    for d in SHARE_DOFS:
+        i = dofs.index(d)
+        cells = []
+        for r in results:
+            nom, sd = r["mc"].nominal.share[i], r["mc"].std.share[i]
+            cells.append(
+                ", ".join(f"{sources[j]} {nom[j]:+.2f} +- {sd[j]:.3f}" for j in np.argsort(-np.abs(nom))[:3])
+            )
+        L.append(f"| {d} | " + " | ".join(cells) + " |")
+    L.append("")
+    flips = []
+    for r in results:
+        s, nom = np.asarray(r["mc"].samples.share), np.asarray(r["mc"].nominal.share)
+        flips.append(int(np.sum(np.argmax(np.abs(s), axis=2) != np.argmax(np.abs(nom), axis=1)[None])))
+    L.append("Largest source of a DOF's velocity changed by the BSIP draw in " +
+             ", ".join(f"{f} ({r['name']})" for f, r in zip(flips, results)) + f" of {n * len(dofs)} (model, DOF) cases.")  # fmt: skip
+    L += ["", "![](sensitivity.png)", ""]
+    return L
 
-    # 5. optax: the torque change that buys most speed for a given increase in peak varus (-50 .. 0 ms).
-    oin = S.simulation_inputs(model, t, pitch.q, t_start=START)
-    budgets = (0.0, 5.0) if quick else (0.0, 5.0, 15.0)
-    res = []
-    for b in budgets:
-        t0 = time.perf_counter()
-        r = optimize(model, oin, OPT_DOFS, b, 25 if quick else 50, START)
-        log(
-            f"budget {b} N m: v {r['v0']:.3f} -> {r['v']:.3f}, varus {r['varus0']:.1f} -> {r['varus']:.1f} "
-            f"({time.perf_counter() - t0:.0f} s)"
-        )
-        res.append((b, r))
-    head = ("## Optimized torque change (optax Adam; re-simulation from -20 ms; amplitude and timing of "
-            + ", ".join(OPT_DOFS) + " in the window, bounded to +-10 % and +-5 ms; penalty on peak varus above nominal + budget)")  # fmt: skip
-    lines += ["", head, "", "| varus budget (N m) | speed (m/s) | peak varus (N m) | amplitude change | shift (ms) |",
-              "|---|---|---|---|---|"]  # fmt: skip
-    for b, r in res:
-        lines.append(
-            f"| {b:.0f} | {r['v0']:.3f} -> {r['v']:.3f} | {r['varus0']:.1f} -> {r['varus']:.1f} | "
-            + ", ".join(f"{x:+.3f}" for x in r["a"])
-            + " | "
-            + ", ".join(f"{x:+.2f}" for x in r["d"])
-            + " |"
-        )
 
+def figure(results, path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
-    x = np.arange(len(SEG))
-    for k, f in enumerate(("mass", "com", "inertia", "length")):
-        ax[0].bar(x + 0.2 * k - 0.3, np.asarray(getattr(g.factors, f)) / v, 0.2, label=f)
-    ax[0].set_xticks(x, SEG)
-    ax[0].set_ylabel("d ln v_release / d ln factor")
-    ax[0].legend()
-    ax[0].set_title("release speed elasticities")
-    ax[1].hist(np.asarray(u.samples.peak_varus), 40, alpha=0.7)
-    ax[1].axvline(float(nom.peak_varus), color="k")
-    ax[1].set_xlabel("peak elbow varus moment (N m)")
-    ax[1].set_title(f"BSIP Monte-Carlo, {n} models (MC std {float(std.peak_varus):.1f}, "
-                    f"linear {float(lin.peak_varus):.1f})")  # fmt: skip
-    ax[2].plot([r["varus"] - r["varus0"] for _, r in res], [r["v"] - r["v0"] for _, r in res], "o-")
-    for b, r in res:
-        ax[2].annotate(f"budget {b:.0f} N m", (r["varus"] - r["varus0"], r["v"] - r["v0"]),
-                       textcoords="offset points", xytext=(0, 9), ha="center")  # fmt: skip
-    ax[2].xaxis.set_major_locator(MaxNLocator(3))
-    ax[2].margins(x=0.35, y=0.35)
-    ax[2].set_xlabel("increase of peak elbow varus (N m)")
-    ax[2].set_ylabel("increase of release speed (m/s)")
-    ax[2].set_title("optimized torque amplitude/timing\n(the varus budget does not bind here)")
+    names = [r["name"] for r in results]
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, ax = plt.subplots(1, 3, figsize=(17, 6.2), gridspec_kw={"width_ratios": [1.25, 1.25, 1]})
+    # (a) elasticities to each segment's length and inertia, by pitch
+    el = [elasticity(r["grads"][START]) for r in results]
+    labels = [f"{s} {f}" for s in SEG for f in FIELDS]
+    y = np.arange(len(labels))
+    h = 0.8 / len(results)
+    for k, (e, n) in enumerate(zip(el, names)):
+        vals = np.array([e[f][j] for j in range(len(SEG)) for f in FIELDS])
+        ax[0].barh(y + (k - (len(results) - 1) / 2) * h, vals, h, label=n, color=colors[k])
+    ax[0].set_yticks(y, labels)
+    ax[0].invert_yaxis()
+    ax[0].axvline(0, color="k", lw=0.6)
+    ax[0].set_xlabel("elasticity of release speed (% per +1 %)")
+    ax[0].set_title(f"segment factors (re-simulation from {1e3 * START:.0f} ms)")
+    ax[0].legend(loc="lower right", fontsize=8)
+    # (b) torque amplitude, by DOF and pitch
+    dofs = results[0]["dof_names"]
+    g0 = [r["grads"][START] for r in results]
+    order = np.argsort(-np.max([np.abs(g.amplitude) for g in g0], axis=0))[:9]
+    y = np.arange(len(order))
+    for k, (g, n) in enumerate(zip(g0, names)):
+        ax[1].barh(
+            y + (k - (len(results) - 1) / 2) * h, 0.1 * g.amplitude[order], h, label=n, color=colors[k]
+        )
+    ax[1].set_yticks(y, [dofs[i] for i in order])
+    ax[1].invert_yaxis()
+    ax[1].axvline(0, color="k", lw=0.6)
+    ax[1].set_xlabel("change of release speed per +10 % torque in the window (m/s)")
+    ax[1].set_title(f"torque amplitude, window {1e3 * CENTRE:.0f} ms +- {1e3 * WIDTH:.0f} ms")
+    # (c) BSIP spread of the peak moments
+    x = np.arange(len(results))
+    for j, (key, label) in enumerate((("peak_varus", "elbow varus"), ("peak_internal", "shoulder IR"))):
+        sd = [100 * float(getattr(r["mc"].std, key)) / float(getattr(r["mc"].nominal, key)) for r in results]
+        lin = [
+            100 * float(getattr(r["mc"].linear_std, key)) / float(getattr(r["mc"].nominal, key))
+            for r in results
+        ]
+        ax[2].bar(x + (j - 0.5) * 0.38, sd, 0.38, label=f"{label}: Monte-Carlo", color=colors[4 + j])
+        ax[2].plot(x + (j - 0.5) * 0.38, lin, "k_", ms=14, mew=2, label="first order" if j else None)
+    ax[2].set_xticks(x, names, rotation=15)
+    ax[2].set_ylabel("s.d. of the peak moment (% of nominal)")
+    ax[2].set_title(f"BSIP Monte-Carlo, {results[0]['mc_n']} models per pitch")
+    ax[2].set_ylim(0, 1.3 * ax[2].get_ylim()[1])
+    ax[2].legend(fontsize=8, loc="upper center", ncol=2)
     fig.tight_layout()
-    fig.savefig(HERE / "sensitivity.png", dpi=110)
-    (HERE / "RESULTS.md").write_text("\n".join(lines) + "\n\n![](sensitivity.png)\n" + NOTES)
-    log("wrote RESULTS.md and sensitivity.png")
+    fig.savefig(path, dpi=110)
+
+
+def optimization_section(opt):
+    s = opt["setting"]
+    L = ["## The torque timing that most raises release speed at a fixed peak elbow varus (`optimize.py`)", "",
+         (f"Changes of the torques of {', '.join(s['dofs'])} inside a Gaussian window (centre "
+          f"{1e3 * s['centre']:.0f} ms, s.d. {1e3 * s['width']:.0f} ms): each shifted in time by at most "
+          f"+-{1e3 * s['max_shift']:.0f} ms and scaled by at most +-{100 * s['max_amplitude']:.0f} %; the motion "
+          f"re-simulated from {1e3 * s['start']:.0f} ms; release speed maximised (optax Adam) with the peak elbow "
+          "varus moment over the re-simulated motion held at most at its nominal value plus a budget. "
+          "Binding: the optimum's peak varus sits at the cap (within 0.5 N m) and the unconstrained optimum's is "
+          "above it."), ""]  # fmt: skip
+    for r in opt["pitches"]:
+        L += [(f"**{r['name']}**: nominal {r['v0']:.2f} m/s, peak varus {r['varus0']:.1f} N m; unconstrained "
+               f"optimum {r['free']['v']:.2f} m/s at {r['free']['varus']:.1f} N m."), "",
+              "| varus budget (N m) | cap (N m) | release speed (m/s) | peak varus (N m) | binds | "
+              + " | ".join(f"{d} shift (ms) / amplitude" for d in s["dofs"]) + " |",
+              "|---|---|---|---|---|" + "---|" * len(s["dofs"])]  # fmt: skip
+        for row in r["rows"]:
+            cap = r["varus0"] + row["budget"]
+            binds = abs(row["varus"] - cap) < 0.5 and r["free"]["varus"] > cap + 0.5
+            L.append(f"| {row['budget']:+.0f} | {cap:.1f} | {row['v']:.3f} | {row['varus']:.1f} | "
+                     f"{'yes' if binds else 'no'} | "
+                     + " | ".join(f"{d:+.2f} / {100 * a:+.1f} %" for d, a in zip(row["d"], row["a"])) + " |")  # fmt: skip
+        rows = [x for x in r["rows"] if np.isfinite(x["v"])]
+        slope = np.polyfit([x["varus"] for x in rows], [x["v"] for x in rows], 1)[0]
+        L += ["", (f"Trade-off: {1e3 * slope:+.1f} mm/s of release speed per N m of peak varus (least squares "
+                   "over the budgets)."), ""]  # fmt: skip
+    L += ["![](tradeoff.png)", ""]
+    return L
+
+
+def tradeoff_figure(opt, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pitches = opt["pitches"]
+    fig, ax = plt.subplots(1, len(pitches), figsize=(6.2 * len(pitches), 4.6), squeeze=False)
+    for a, r in zip(ax[0], pitches):
+        r = {**r, "rows": [x for x in r["rows"] if np.isfinite(x["v"])]}
+        caps = [r["varus0"] + x["budget"] for x in r["rows"]]
+        a.plot(
+            [x["varus"] for x in r["rows"]], [x["v"] for x in r["rows"]], "o-", label="optimum at each budget"
+        )
+        for x, c in zip(r["rows"], caps):
+            a.axvline(c, color="0.85", lw=0.8, zorder=0)
+        a.plot([r["varus0"]], [r["v0"]], "ks", label="nominal")
+        a.plot([r["free"]["varus"]], [r["free"]["v"]], "r^", label="unconstrained optimum")
+        a.set_xlabel("peak elbow varus moment (N m); grey: the caps")
+        a.set_ylabel("release speed (m/s)")
+        a.set_title(f"{r['name']}: release speed against the varus budget")
+        a.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+NOTES: list[str] = []
+
+
+def render():
+    """``RESULTS.md`` and the figures from ``results.pkl`` (and ``optimize.pkl``, where ``optimize.py`` wrote it)."""
+    with open(HERE / "results.pkl", "rb") as f:
+        results = pickle.load(f)
+    figure(results, HERE / "sensitivity.png")
+    lines = write(results)
+    if (HERE / "optimize.pkl").exists():
+        with open(HERE / "optimize.pkl", "rb") as f:
+            opt = pickle.load(f)
+        tradeoff_figure(opt, HERE / "tradeoff.png")
+        lines += optimization_section(opt)
+    (HERE / "RESULTS.md").write_text("\n".join(lines + NOTES))
+    log("wrote RESULTS.md and the figures")
+
+
+def main(quick=False):
+    results = []
+    for name, model, t, q, qd, qdd in pitches():
+        results.append(study(name, model, t, q, qd, qdd, 200 if quick else 1000))
+    with open(HERE / "results.pkl", "wb") as f:
+        pickle.dump(results, f)
+    render()
 
 
 if __name__ == "__main__":
