@@ -148,7 +148,9 @@ def structure(model: Model):
 
 
 def common_structure(models) -> tuple | None:
-    """The :func:`structure` all of ``models`` share: an entry known where it has the same value in all."""
+    """The :func:`structure` all of ``models`` share: an entry known where it has the same value in all, ``-0.0``
+    written as ``0.0`` (equal, but another ``repr``: the structure keys compiled programs, and a subject whose
+    calibrated rotations held ``-0.0`` where another's held ``0.0`` compiled a program of its own)."""
     known = [structure(m) for m in models]
     if not known or any(k is None for k in known):
         return None
@@ -157,7 +159,7 @@ def common_structure(models) -> tuple | None:
         name, first = parts[0]
         if any(n != name or len(c) != len(first) for n, c in parts):
             return None
-        same = tuple(x if all(c[i] == x for _, c in parts) else None for i, x in enumerate(first))
+        same = tuple(x + 0.0 if x is not None and all(c[i] == x for _, c in parts) else None for i, x in enumerate(first))
         merged.append((name, same))
     return tuple(merged)
 

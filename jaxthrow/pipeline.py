@@ -559,16 +559,6 @@ def _statics(config: Config) -> tuple:
             config.iterations, q_cutoff, config.order, config.ik_method, config.ik_smoothing, margin_frames(config))  # fmt: skip
 
 
-def _unsigned(known):
-    """A :func:`jaxthrow.dynamics.common_structure` with every ``-0.0`` as ``0.0``: the structure takes its first
-    model's zeros, and a subject whose calibrated rotations hold ``-0.0`` where another's hold ``0.0`` (equal, but
-    another ``repr``) would otherwise key, trace and compile a program of its own (one of the bundled pitches
-    does), in every process and for every batch whose first trial it is."""
-    if known is None:
-        return None
-    return tuple((name, tuple(None if x is None else x + 0.0 for x in values)) for name, values in known)
-
-
 def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk: int = 8,
                  progress: Callable[[int], None] | None = None, *, pad: bool = False) -> list[Analysis]:  # fmt: skip
     """Stages 6-8 of prepared trials, ``chunk`` at a time (vmapped; the last chunk is padded by repeating
@@ -581,7 +571,7 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
     """
     static = _statics(config)
     # One structure for all chunks (one compilation): each model's, with the ball in the hand and released.
-    known = _unsigned(common_structure([m for p in prepared for m in (p.model, release_ball(p.model))]))
+    known = common_structure([m for p in prepared for m in (p.model, release_ball(p.model))])
     chunk = max(1, chunk if pad else min(chunk, len(prepared)))
     out: list[Analysis] = []
     for i in range(0, len(prepared), chunk):
