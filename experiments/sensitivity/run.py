@@ -8,8 +8,8 @@ release speed at a fixed peak elbow varus (``optimize.py``, run after this scrip
 The real pitches: the default configuration (:class:`jaxthrow.Config`), stages 1-8 by
 :func:`jaxthrow.pipeline.prepare` and :func:`jaxthrow.pipeline.run_prepared`, so each pitch keeps its calibrated
 subject model; release speed is re-simulated under the inverse-dynamics forces of the fitted motion
-(:func:`jaxthrow.sensitivity.simulation_inputs`). Writes ``results.pkl``, ``RESULTS.md`` and
-``sensitivity.png`` beside this file (``optimize.py`` adds its section and panel).
+(:func:`jaxthrow.sensitivity.simulation_inputs`). Writes ``output/results.pkl``, ``RESULTS.md`` and
+``sensitivity.png`` beside this file (``optimize.py`` adds its section and ``tradeoff.png``).
 """
 
 from __future__ import annotations
@@ -238,16 +238,23 @@ def optimization_section(opt):
               "| varus budget (N m) | cap (N m) | release speed (m/s) | peak varus (N m) | binds | "
               + " | ".join(f"{d} shift (ms) / amplitude" for d in s["dofs"]) + " |",
               "|---|---|---|---|---|" + "---|" * len(s["dofs"])]  # fmt: skip
+        binding = []
         for row in r["rows"]:
             cap = r["varus0"] + row["budget"]
+            if not np.isfinite(row["v"]):
+                L.append(f"| {row['budget']:+.1f} | {cap:.1f} | - | - | infeasible: no change found within the "
+                         "bounds meets the cap |" + " |" * (len(s["dofs"]) - 1))  # fmt: skip
+                continue
             binds = abs(row["varus"] - cap) < 0.5 and r["free"]["varus"] > cap + 0.5
-            L.append(f"| {row['budget']:+.0f} | {cap:.1f} | {row['v']:.3f} | {row['varus']:.1f} | "
+            if binds:
+                binding.append(row)
+            L.append(f"| {row['budget']:+.1f} | {cap:.1f} | {row['v']:.3f} | {row['varus']:.1f} | "
                      f"{'yes' if binds else 'no'} | "
                      + " | ".join(f"{d:+.2f} / {100 * a:+.1f} %" for d, a in zip(row["d"], row["a"])) + " |")  # fmt: skip
-        rows = [x for x in r["rows"] if np.isfinite(x["v"])]
-        slope = np.polyfit([x["varus"] for x in rows], [x["v"] for x in rows], 1)[0]
-        L += ["", (f"Trade-off: {1e3 * slope:+.1f} mm/s of release speed per N m of peak varus (least squares "
-                   "over the budgets)."), ""]  # fmt: skip
+        pts = [(r["free"]["varus"], r["free"]["v"])] + [(x["varus"], x["v"]) for x in binding]
+        slope = np.polyfit(*zip(*pts), 1)[0] if len(pts) > 1 else np.nan
+        L += ["", (f"Trade-off where the cap binds: {1e3 * slope:+.0f} mm/s of release speed per N m of peak varus "
+                   f"(least squares over the unconstrained optimum and the {len(binding)} binding caps)."), ""]  # fmt: skip
     L += ["![](tradeoff.png)", ""]
     return L
 
@@ -273,26 +280,81 @@ def tradeoff_figure(opt, path):
         a.set_xlabel("peak elbow varus moment (N m); grey: the caps")
         a.set_ylabel("release speed (m/s)")
         a.set_title(f"{r['name']}: release speed against the varus budget")
-        a.legend(fontsize=8, loc="lower right")
+        a.legend(fontsize=8, loc="best")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
 
-NOTES: list[str] = []
+NOTES = """## The cost of a gradient (issue 18)
+
+One reverse pass of `release_speed_gradients` from -150 ms (600 RK4 steps: release speed's gradient with respect
+to the five model arrays it reports, the 16 segment factors and 13 torque amplitudes + 13 shifts) against the
+jitted forward simulation (`release_speed`), `benchmarks/sensitivity.py` on the shared 2-core machine, each run
+the median of 9 interleaved repeats, three runs:
+
+| | forward (ms) | gradient (ms) | gradient / forward |
+|---|---|---|---|
+| before, synthetic fastball | 7.9-17.0 (model a jit argument) | 438-918 | 44 (issue), 39-109 here |
+| before, 3034_1 | 8.9-16.7 | 439-834 | 130 (issue), 49-93 here |
+| now, synthetic fastball | 9.3, 5.4, 5.2 | 29.2, 18.9, 22.9 | 3.50, 3.55, 4.24 |
+| now, 3034_1 | 5.9, 4.9, 8.0 | 29.8, 25.0, 34.8 | 4.54, 3.82, 3.83 |
+
+The synthetic fastball here is `synthetic_pitch()` on the default model, as the issue measured. Old and new in
+one process, interleaved (the previous `simulate.py` and `sensitivity.py` loaded beside the new ones, 5 repeats):
+synthetic 438 ms -> 26.3 ms (17x),
+3034_1 439 ms -> 20.3 ms (22x); the old gradient was 86-88x the new forward simulation, 39-49x its own. The
+forward simulation itself now folds the model's 0 / +-1 entries when the model is known to the trace (~2x: 5 ms
+against 9-14 ms with the model a jit argument, which is not folded). Compile: 27-41 s (was 46-60 s). Every
+reported gradient agrees with the old path's to 3.2e-13 (synthetic) and 1.9e-13 (3034_1) relative to its
+largest entry; the tests hold them against central differences (also at entries that are 0 and an asymmetric
+inertia change) and against reverse mode through the world-frame path.
+
+How (`jaxthrow.simulate`): the discrete adjoint of RK4. The forward pass stores each stage's state, the backward
+pass runs the steps in reverse, and each stage is one fused loop of the scalar algorithms: `mu = M^-1 ct`, then
+reverse mode through the RNEA at fixed `qdd` for the state, and the RK4 sums by hand. The model parameters'
+cotangents are computed once, vmapped over all 2401 stage evaluations, only for the numbers that depend on a
+differentiated array; `release_speed_gradients` differentiates only the arrays it reports.
+
+## Notes
+
+* **What release speed depends on.** Geometry, not mass: the forearm's length (elasticity +0.6 to +0.7 on the real
+  pitches, +0.29 on the synthetic) and the hand's (+0.22 to +0.34), at the same joint motion and forces over the
+  last 20 ms. Inertial factors stay within +-0.1 on the real pitches; the hand's mass and CoM lower it (-0.02 to
+  -0.21). Per +10 % of one torque in the window, release speed moves by at most 0.3 m/s; the pronation torque
+  (elbow_PS) matters most, with the opposite sign on the synthetic pitch (+0.29) and on the real ones (-0.12 to
+  -0.24), and 1 ms of its timing moves 3034_1 by +0.77 m/s.
+* **Window length.** Open loop, the chain under fixed forces is unstable: from -150 ms the largest elasticity is
+  5.0 on the synthetic pitch and 1.2-2.0 on the real ones (0.3-0.7 from -20 ms). Read the long windows' gradients
+  as exact derivatives of an unstable map, not as effects.
+* **BSIP Monte-Carlo.** The peak varus and IR moments move 1.8-2.0 % (1 s.d.) on every pitch, the first-order
+  estimate within 3 % of the sampled s.d.; the shares of the largest sources by at most 0.007 (any share: 0.023).
+  On 3034_1 and 3132_1 the
+  largest source of a DOF's velocity changes in 250 and 213 of 13,000 (model, DOF) cases: where two sources are
+  nearly tied, the ranking is not robust to the BSIP table.
+* **Optimization.** On both pitches the speed-optimal change lowers the peak varus (synthetic -0.8 N m for +3.7
+  m/s; 3034_1 -10.3 N m for +4.0 m/s, by moving the hand's speed peak, 13.5 ms before the detected release, onto
+  it), so a budget at or above the nominal peak never binds. Below it, the budget binds on the synthetic pitch for
+  every cap down to -30 N m (the curve is concave: ~70 mm/s per N m near the unconstrained optimum, ~200 near the
+  tightest cap), and on 3034_1 only between ~113 and 116.8 N m (-12.5 N m: -0.09 m/s); no change within +-10 % and
+  +-5 ms meets a cap below ~113 N m there. Most shifts sit at their +-5 ms bounds. The problem has many local
+  optima (the open-loop re-simulation, and the peak varus a maximum over time), hence the two sweeps.
+* Run `run.py` (the study, ~10 min), then `optimize.py` (~10 min); `output/results.pkl` and `optimize.pkl` keep the
+  numbers, `run.render()` rewrites this file and the figures from them.
+""".splitlines()
 
 
 def render():
     """``RESULTS.md`` and the figures from ``results.pkl`` (and ``optimize.pkl``, where ``optimize.py`` wrote it)."""
-    with open(HERE / "results.pkl", "rb") as f:
+    with open(HERE / "output" / "results.pkl", "rb") as f:
         results = pickle.load(f)
     figure(results, HERE / "sensitivity.png")
     lines = write(results)
-    if (HERE / "optimize.pkl").exists():
-        with open(HERE / "optimize.pkl", "rb") as f:
+    if (HERE / "output" / "optimize.pkl").exists():
+        with open(HERE / "output" / "optimize.pkl", "rb") as f:
             opt = pickle.load(f)
         tradeoff_figure(opt, HERE / "tradeoff.png")
         lines += optimization_section(opt)
-    (HERE / "RESULTS.md").write_text("\n".join(lines + NOTES))
+    (HERE / "RESULTS.md").write_text("\n".join(lines + NOTES) + "\n")
     log("wrote RESULTS.md and the figures")
 
 
@@ -300,7 +362,7 @@ def main(quick=False):
     results = []
     for name, model, t, q, qd, qdd in pitches():
         results.append(study(name, model, t, q, qd, qdd, 200 if quick else 1000))
-    with open(HERE / "results.pkl", "wb") as f:
+    with open(HERE / "output" / "results.pkl", "wb") as f:
         pickle.dump(results, f)
     render()
 
