@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import tempfile
 from pathlib import Path
 from typing import TextIO
 
@@ -23,14 +24,16 @@ from . import report
 from .config import Config
 from .models import release_ball
 from .pipeline import analyze, clinical_moments
-from .synthetic import lab_model, sample_markers, synthetic_pitch
+from .synthetic import lab_mapping, lab_model, sample_markers, synthetic_pitch
 
 RATE_HZ = 360.0
 NOISE_MM = 1.0
 SKIN_MM = 2.0
 # The default configuration (Driveline's marker names with their lab markers, residual-analysis cutoffs on the
 # markers, per-frame IK after the subject calibration, 2000 Hz, de Leva) for what a lab knows of this trial: a
-# right-hander (it has no left-arm markers to tell by) of 88 kg, released at the time in its metadata.
+# right-hander (it has no left-arm markers to tell by) of 88 kg, released at the time in its metadata. Its
+# mapping, the bundled "driveline", gets RFIN's place on the hand as this lab knows it
+# (:func:`jaxthrow.synthetic.lab_mapping`, written into the output folder as ``mapping.toml``).
 CONFIG = Config(handedness="right", body_mass_kg=88.0, method="metadata")
 ARM_DOFS = ("shoulder_FE", "shoulder_ED", "shoulder_IE", "elbow_EF", "elbow_PS", "wrist_FE", "wrist_UR")
 # summary column: (label, unit, compared as an absolute difference rather than relative)
@@ -95,6 +98,13 @@ def truth_section(pitch, ds, row, window=(-0.2, 0.0), config: Config = CONFIG) -
             f"lab markers); cutoffs `{config.cutoff_hz}`, IK `{config.ik_method}` ({method[config.ik_method]}). "
             f"Torques compared over {1e3 * window[0]:.0f} to {1e3 * window[1]:.0f} ms (RMS), peaks over the "
             "analysed window."
+            + (
+                " The mapping gives RFIN's place on the hand (this thrower's sits 22 mm off the hand's long axis; "
+                "the bundled mapping takes it on the axis, which turns the wrist and reads the moment peaks about "
+                "8 points lower)."
+                if config.mapping != "driveline"
+                else ""
+            )
         ),
         "",
         "| DOF | true torque RMS N m | error RMS N m | relative | true peak speed deg/s | pipeline deg/s |",
@@ -127,11 +137,14 @@ def run(out: str | Path = "out/demo", stream: TextIO | None = None, config: Conf
     trial = dataclasses.replace(trial, path=Path("synthetic_fastball"))
     print("analysing (filter, resample to 2000 Hz, calibration, IK, dynamics, IAA, decomposition, re-simulation) ...",
           file=stream, flush=True)  # fmt: skip
-    results = analyze(trial, config)
-    print("writing results, figures and the report ...", file=stream, flush=True)
-    s = results.summary[0]
-    extra = truth_section(pitch, results[0], s, config=config)
-    paths = report.write(results, out, extra=extra, title="jaxthrow demo: a synthetic fastball")
+    with tempfile.TemporaryDirectory() as tmp:  # the mapping is copied into `out` with the results
+        if config.mapping == "driveline":
+            config = config.replace(mapping=str(lab_mapping(Path(tmp) / "mapping.toml")))
+        results = analyze(trial, config)
+        print("writing results, figures and the report ...", file=stream, flush=True)
+        s = results.summary[0]
+        extra = truth_section(pitch, results[0], s, config=config)
+        paths = report.write(results, out, extra=extra, title="jaxthrow demo: a synthetic fastball")
     print(
         f"release hand speed {s['release_hand_speed_m_s']:.1f} m/s, shoulder IR velocity peak "
         f"{s['shoulder_ir_velocity_peak_deg_s']:.0f} deg/s, elbow extension peak "

@@ -129,6 +129,25 @@ def lab_model(
     return model.with_markers(points)
 
 
+def lab_mapping(path: str | Path) -> Path:
+    """Write to ``path`` the bundled Driveline mapping with RFIN's place on the hand given, as this thrower's
+    (:data:`LAB_MARKERS`); returns ``path``. The hand carries one marker, so its orientation about the wrist
+    follows from where that marker is taken to sit, and no motion tells the two apart: the bundled mapping takes
+    RFIN on the hand's long axis (Visual3D's hand points at it), this thrower's sits 22 mm off it (the 2nd
+    metacarpal). A lab that knows where its hand marker sits writes it into its mapping the same way
+    (docs/architecture.md, *The hand's one marker*)."""
+    from .mapping import mappings_dir
+
+    text = (mappings_dir() / "driveline.toml").read_text()
+    old = '"{S}FIN" = { segment = "hand" }'
+    if old not in text:
+        raise ValueError(f"{mappings_dir() / 'driveline.toml'}: no line {old}")
+    offset = ", ".join(repr(float(v)) for v in LAB_MARKERS["RFIN"][1])
+    path = Path(path)
+    path.write_text(text.replace(old, f'"{{S}}FIN" = {{ segment = "hand", offset = [{offset}] }}'))
+    return path
+
+
 class Trajectory(NamedTuple):
     """Coefficients of ``q(t) = q0 + sum_k amplitude[:, k] Phi((t - centre[:, k]) / width[:, k])``:
     ``q0 (nq,)``, and ``amplitude, centre, width (nq, K)`` (SI units: m or rad, s; unused steps have

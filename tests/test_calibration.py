@@ -28,23 +28,17 @@ def _run(truth, **kw):
     model, pitch = truth
     keys = ("cutoff_hz", "ik_method", "mapping")
     cfg = CFG.replace(**{k: v for k, v in kw.items() if k in keys})
-    trial = synthetic.sample_markers(pitch, rate=360.0, seed=5, **{k: v for k, v in kw.items() if k not in keys})
+    trial = synthetic.sample_markers(
+        pitch, rate=360.0, seed=5, **{k: v for k, v in kw.items() if k not in keys}
+    )
     return trial, jt.analyze(trial, cfg)
 
 
 @pytest.fixture(scope="module")
 def known_hand(tmp_path_factory):
-    """The bundled Driveline mapping with RFIN's place on the hand given (the truth's). The hand carries one
-    marker, so its orientation about the wrist follows from where that marker is taken to sit: a marker offset
-    off the hand's long axis turns the hand, and no motion tells the two apart. The bundled mapping takes RFIN
-    on the axis (Visual3D's hand points at it; MP ~ RFIN); this thrower's sits 22 mm off it (2nd metacarpal)."""
-    text = (jt.mapping.mappings_dir() / "driveline.toml").read_text()
-    old = '"{S}FIN" = { segment = "hand" }'
-    assert old in text
-    offset = ", ".join(str(v) for v in synthetic.LAB_MARKERS["RFIN"][1])
-    path = tmp_path_factory.mktemp("mapping") / "driveline_known_hand.toml"
-    path.write_text(text.replace(old, f'"{{S}}FIN" = {{ segment = "hand", offset = [{offset}] }}'))
-    return str(path)
+    """The bundled Driveline mapping with RFIN's place on the hand given, the truth's
+    (:func:`jaxthrow.synthetic.lab_mapping`)."""
+    return str(synthetic.lab_mapping(tmp_path_factory.mktemp("mapping") / "driveline_known_hand.toml"))
 
 
 @pytest.fixture(scope="module")
@@ -146,15 +140,21 @@ def test_noisy_markers_with_skin_motion(truth, noisy):
     assert max(off[n] for n in ARM) < 8.0, off
 
 
-@pytest.mark.xfail(strict=True, reason="not reached: an arm marker's offset (RUPA) 4.6 mm off on exact markers "
-                   "(the model's plain axes absorb the truth's tilted ones partly in the offsets)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="not reached: an arm marker's offset (RUPA) 4.6 mm off on exact markers "
+    "(the model's plain axes absorb the truth's tilted ones partly in the offsets)",
+)
 def test_exact_markers_offsets_issue_bar(truth, exact):
     off, _ = _offset_errors_mm(truth, exact[1][0])
     assert max(off[n] for n in ARM) < 3.0, off
 
 
-@pytest.mark.xfail(strict=True, reason="not reached with 1 mm noise and 2 mm skin motion (40 Hz low-pass, per-frame "
-                   "IK, RFIN's place known): varus and IR moment peaks -7.1 and -6.5 % (the speeds within 3.7 %)")
+@pytest.mark.xfail(
+    strict=True,
+    reason="not reached with 1 mm noise and 2 mm skin motion (40 Hz low-pass, per-frame "
+    "IK, RFIN's place known): varus and IR moment peaks -7.1 and -6.5 % (the speeds within 3.7 %)",
+)
 def test_noisy_markers_issue_bars(truth, noisy):
     _assert_issue_bars(truth, noisy[1])
 
@@ -164,6 +164,7 @@ def noisy_trajectory(truth, known_hand):
     return _run(truth, noise_mm=1.0, skin_mm=2.0, ik_method="trajectory", mapping=known_hand)
 
 
+@pytest.mark.slow  # ~60 s: the trajectory fit (not the default) compiled on the synthetic pitch
 def test_trajectory_ik_on_noisy_markers(truth, noisy, noisy_trajectory):
     """``ik.method = "trajectory"`` on the unfiltered noisy markers (residual-analysis cutoffs set its prior)
     against filtering the markers at 40 Hz, then per-frame IK (``noisy``), RFIN's place known. Measured on the
@@ -172,7 +173,10 @@ def test_trajectory_ik_on_noisy_markers(truth, noisy, noisy_trajectory):
     is the default (docs/architecture.md); this test fails, and the default should be revisited, when the
     trajectory fit comes closer."""
     e, frames = _errors(truth, noisy_trajectory[1]), _errors(truth, noisy[1])
-    assert abs(e["shoulder_ir_velocity_peak_deg_s"]) <= 7.0 and abs(e["elbow_extension_velocity_peak_deg_s"]) <= 7.0, e
+    assert (
+        abs(e["shoulder_ir_velocity_peak_deg_s"]) <= 7.0
+        and abs(e["elbow_extension_velocity_peak_deg_s"]) <= 7.0
+    ), e
     assert abs(e["elbow_varus_moment_peak_Nm"]) <= 20.0 and abs(e["shoulder_ir_moment_peak_Nm"]) <= 20.0, e
     assert abs(e["shoulder_er_max_deg"]) <= 3.0, e
     for k in ("elbow_varus_moment_peak_Nm", "shoulder_ir_moment_peak_Nm"):
@@ -182,8 +186,12 @@ def test_trajectory_ik_on_noisy_markers(truth, noisy, noisy_trajectory):
     assert ds.sizes["time"] == noisy[1][0].sizes["time"]  # the margins are cut off
 
 
-@pytest.mark.xfail(strict=True, reason="not reached by ik.method = 'trajectory' with 1 mm noise and 2 mm skin "
-                   "motion (RFIN's place known): shoulder IR velocity -5.6 %, varus and IR moments +15.2 and +11.8 %")
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="not reached by ik.method = 'trajectory' with 1 mm noise and 2 mm skin "
+    "motion (RFIN's place known): shoulder IR velocity -5.6 %, varus and IR moments +15.2 and +11.8 %",
+)
 def test_trajectory_ik_issue_bars(truth, noisy_trajectory):
     _assert_issue_bars(truth, noisy_trajectory[1])
 
@@ -194,7 +202,9 @@ def test_calibrate_recovers_parameters_from_a_perturbed_guess(truth):
     ``parameters`` / ``with_parameters`` are inverse."""
     model, pitch = truth
     theta = np.asarray(calibration.parameters(model))
-    np.testing.assert_allclose(calibration.parameters(calibration.with_parameters(model, theta)), theta, atol=1e-12)
+    np.testing.assert_allclose(
+        calibration.parameters(calibration.with_parameters(model, theta)), theta, atol=1e-12
+    )
     idx = np.arange(0, len(pitch.t), 16)
     X = np.asarray(synthetic._markers(model, pitch.q[idx]))
     rng = np.random.default_rng(0)
@@ -216,10 +226,22 @@ def test_calibrate_recovers_parameters_from_a_perturbed_guess(truth):
 def test_lab_mapping_errors(tmp_path):
     text = (jt.mapping.mappings_dir() / "driveline.toml").read_text()
     cases = {
-        'C7 = { segment = "trunk" }': ('C7 = { segment = "torso" }', "lab.C7.segment is 'torso', expected a segment"),
-        '"{S}FIN" = { segment = "hand" }': ('"{S}FIN" = { segment = "hand", weight = -1 }', "lab.{S}FIN.weight is -1"),
-        'CLAV = { segment = "trunk" }': ('CLAV = { segment = "trunk", offset = [0, 1] }', "lab.CLAV.offset is [0, 1]"),
-        'STRN = { segment = "trunk" }': ('STRN = { segment = "trunk", side = 1 }', "unknown key lab.STRN.side"),
+        'C7 = { segment = "trunk" }': (
+            'C7 = { segment = "torso" }',
+            "lab.C7.segment is 'torso', expected a segment",
+        ),
+        '"{S}FIN" = { segment = "hand" }': (
+            '"{S}FIN" = { segment = "hand", weight = -1 }',
+            "lab.{S}FIN.weight is -1",
+        ),
+        'CLAV = { segment = "trunk" }': (
+            'CLAV = { segment = "trunk", offset = [0, 1] }',
+            "lab.CLAV.offset is [0, 1]",
+        ),
+        'STRN = { segment = "trunk" }': (
+            'STRN = { segment = "trunk", side = 1 }',
+            "unknown key lab.STRN.side",
+        ),
     }
     for old, (new, message) in cases.items():
         assert old in text
@@ -236,7 +258,9 @@ def test_missing_lab_marker_is_a_per_trial_failure(truth):
     trial = synthetic.sample_markers(pitch, rate=360.0)
     keep = [k for k, n in enumerate(trial.labels) if n != "RMELB"]
 
-    short = dataclasses.replace(trial, labels=tuple(trial.labels[k] for k in keep), markers=trial.markers[:, keep])
+    short = dataclasses.replace(
+        trial, labels=tuple(trial.labels[k] for k in keep), markers=trial.markers[:, keep]
+    )
     with pytest.raises(ValueError, match="RMELB"):
         pipeline.prepare(short, CFG)
     with pytest.raises(ValueError, match=r"ik.markers = 'lab', but the mapping .* has no \[lab\] section"):

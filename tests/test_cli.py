@@ -30,6 +30,7 @@ def _summary(folder):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow  # ~85 s: the whole demo (`make demo` runs it)
 def test_demo_writes_every_file_and_the_folder_regenerates(tmp_path):
     out = tmp_path / "demo"
     rc, stdout, err = _run(["demo", "--out", out])

@@ -69,6 +69,7 @@ def client():
         yield c
 
 
+@pytest.mark.slow  # ~50 s: a 2-worker cluster, each worker compiling, one killed
 def test_a_killed_worker_and_a_file_missing_on_the_workers(pitches, client, tmp_path):
     root, files = pitches
     gone = root / "in" / "zz_gone.c3d"  # listed, but no worker can find it

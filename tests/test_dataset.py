@@ -195,6 +195,7 @@ def test_batch_metadata_without_a_row_fails_that_trial(tmp_path):
     assert rc == 2 and err == f"jaxthrow: error: {tmp_path / 'none.csv'}: no such metadata table\n"
 
 
+@pytest.mark.slow  # ~110 s: a batch started (and compiled) twice in subprocesses
 def test_batch_resumes_after_a_kill(tmp_path):
     """SIGKILL a batch of the three bundled pitches (chunk 1: a step is two trials on two cores) once the first
     trial's results appear; the rerun skips those and does the rest."""

@@ -11,10 +11,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 FIGURES = ("residual_analysis", "residuals", "dof_elbow_EF", "joint_torques", "decomposition")
 
 
+@pytest.mark.slow  # ~65 s: the whole tour notebook
 def test_tour_runs(tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg", TOUR_OUT=str(tmp_path))
     done = subprocess.run(

@@ -85,6 +85,7 @@ def noisy(pitch):
     return jt.analyze(trial, SYNTH.replace(domain="angles", cutoff_hz=40.0))[0]
 
 
+@pytest.mark.slow  # ~20 s: the angles-domain configuration (not the default) compiled on the synthetic pitch
 def test_noisy_synthetic_pitch(pitch, noisy):
     """Measured: torque RMS errors 6.7-15.6 % over -200..0 ms, wrist_UR's (the smallest torque) 41 %; markers
     1.1-1.5 mm from the fit (noise 1 mm)."""
@@ -94,6 +95,7 @@ def test_noisy_synthetic_pitch(pitch, noisy):
     assert noisy.resimulation_error_mm.values.max() < 0.5
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the issue's 10 % for every arm DOF with 1 mm noise at 200 Hz is not "
                    "reached: 6.7-15.6 %, wrist_UR 41 %")
 def test_noisy_synthetic_pitch_issue_bar(pitch, noisy):
@@ -115,9 +117,12 @@ def test_release_detection(pitch):
 
 @pytest.fixture(scope="module")
 def real():
-    """The three real pitches, default configuration and Driveline's (``--config driveline``)."""
+    """The three real pitches, default configuration and Driveline's (``--config driveline``). One trial a
+    chunk: the programs ``jaxthrow analyze`` of one file compiles, which the other modules' runs on these pitches
+    (test_cli, test_cluster) then read from the suite's compilation cache."""
     trials = [jt.read_c3d(p) for p in bundled_trials()]
-    return {name: jt.analyze_many(trials, cfg) for name, cfg in (("default", Config()), ("driveline", load_config("driveline")))}
+    configs = (("default", Config()), ("driveline", load_config("driveline")))
+    return {name: jt.analyze_many(trials, cfg, chunk=1) for name, cfg in configs}
 
 
 def _reference():

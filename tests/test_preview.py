@@ -41,6 +41,7 @@ def _row(block, label):
     return [float(x) for x in line.split(label, 1)[1].split()]
 
 
+@pytest.mark.slow  # ~25 s: the provisional one-frame preview on the bundled pitches
 def test_demo_prints_the_torque_tables(demo_run):
     rc, out, err = demo_run
     assert rc == 0 and err == ""

@@ -131,6 +131,7 @@ def test_front_end_gradients_vs_fd(pitch):
     assert float(jnp.sum(gX * d)) == pytest.approx(float(fd), rel=1e-5)
 
 
+@pytest.mark.slow  # ~110 s: the Monte-Carlo's vmapped induced accelerations and their Jacobian compile slowly
 def test_monte_carlo_zero_spread_is_nominal(pitch):
     t = np.asarray(pitch.t)
     sel = (t >= -0.02 - 1e-9) & (t <= 1e-9)
@@ -147,6 +148,7 @@ def test_monte_carlo_zero_spread_is_nominal(pitch):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.slow  # ~40 s: compiles the outcome's 15-component decomposition
 def test_outcome_matches_induced_accelerations(pitch):
     from jaxthrow import induced_accelerations
 

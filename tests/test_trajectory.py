@@ -79,6 +79,7 @@ def data(pitch):
     return X, t, q, qd, raw
 
 
+@pytest.mark.slow  # the trajectory fit (not the default): ~45 s for the three
 def test_lam_zero_is_per_frame_ik(pitch, data):
     X, _, _, _, raw = data
     s = slice(100, 140)
@@ -102,6 +103,7 @@ def _errors(pitch, t, q, qd, qe):
     return rms(qe - q), rms(qde - qd), np.abs(peak)
 
 
+@pytest.mark.slow
 def test_fit_beats_per_frame_ik_and_marker_filter(pitch, data):
     X, t, q, qd, raw = data
     model = pitch.model
@@ -125,6 +127,7 @@ def test_fit_beats_per_frame_ik_and_marker_filter(pitch, data):
     assert np.all(fit[2] < [4.0, 10.0])
 
 
+@pytest.mark.slow
 def test_vmap_equals_loop_and_checks(pitch, data):
     X, _, _, _, raw = data
     Xs, Q = np.stack([X[100:130], X[110:140]]), np.stack([raw[100:130], raw[110:140]])
