@@ -16,7 +16,6 @@ import argparse
 import time
 
 import numpy as np
-
 from timing import median_time
 
 
@@ -59,10 +58,14 @@ def main():
     t_ik = median_time(lambda: jax.block_until_ready(ik(c.model, X, Q)), args.repeats)
     frames = args.trials * len(t)
     print(f"{args.trials} trials x {len(t)} frames, 13 lab markers; compile + first run {compile_s:.1f} s")
-    print(f"calibration (60 frames each, {float(np.mean(c.iterations)):.0f} steps): {t_cal:.3f} s, "
-          f"{t_cal / args.trials:.3f} s per trial")
-    print(f"IK ({float(np.mean(r.iterations)):.1f} steps per frame, {float(np.mean(r.converged)):.3f} converged): "
-          f"{t_ik:.3f} s, {frames / t_ik:,.0f} frames/s")
+    print(
+        f"calibration (60 frames each, {float(np.mean(c.iterations)):.0f} steps): {t_cal:.3f} s, "
+        f"{t_cal / args.trials:.3f} s per trial"
+    )
+    print(
+        f"IK ({float(np.mean(r.iterations)):.1f} steps per frame, {float(np.mean(r.converged)):.3f} converged): "
+        f"{t_ik:.3f} s, {frames / t_ik:,.0f} frames/s"
+    )
     print(f"calibration + IK: {frames / (t_cal + t_ik):,.0f} frames/s")
 
 

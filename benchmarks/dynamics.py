@@ -28,7 +28,6 @@ import sys
 import time
 
 import numpy as np
-
 from timing import median_time
 
 
@@ -59,6 +58,7 @@ def bench_jaxthrow(n, chunk, repeats, traced=False):
     }
     out = {}
     for name, fn in per_frame.items():
+
         def batch(m, Q, Qd, Qdd, fn=fn):
             return jax.lax.map(lambda x: jax.vmap(lambda *y: fn(m, *y))(*x), (Q, Qd, Qdd))
 
@@ -69,7 +69,7 @@ def bench_jaxthrow(n, chunk, repeats, traced=False):
         t = time.perf_counter()
         compiled = f.lower(*args).compile()
         tc = time.perf_counter() - t
-        dt = median_time(lambda: jax.block_until_ready(compiled(*args)), repeats, warmup=True)
+        dt = median_time(lambda c=compiled, a=args: jax.block_until_ready(c(*a)), repeats, warmup=True)
         out[name] = (n / dt, tc)
     return out
 
@@ -155,7 +155,10 @@ def bench_mujoco(n, repeats):
             mujoco.mj_crb(mm, md)
             mujoco.mj_fullM(mm, md, M)
 
-    return {"rnea": n / median_time(inverse_loop, repeats, warmup=True), "crba": n / median_time(mass_loop, repeats, warmup=True)}
+    return {
+        "rnea": n / median_time(inverse_loop, repeats, warmup=True),
+        "crba": n / median_time(mass_loop, repeats, warmup=True),
+    }
 
 
 def main(argv=None):
@@ -178,17 +181,31 @@ def main(argv=None):
         f"median of {args.repeats} runs, {os.cpu_count()} cores"
     )
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}\n")
-    refs = {"Pinocchio (Python loop)": bench_pinocchio(n, args.repeats), "MuJoCo (Python loop)": bench_mujoco(n, args.repeats)}
+    refs = {
+        "Pinocchio (Python loop)": bench_pinocchio(n, args.repeats),
+        "MuJoCo (Python loop)": bench_mujoco(n, args.repeats),
+    }
     variants = {
         "jaxthrow": jx,
         "jaxthrow, model traced (no entries known)": bench_jaxthrow(n, args.chunk, args.repeats, traced=True),
     }
     if args.xla_flags:
         env = dict(os.environ, XLA_FLAGS=args.xla_flags)
-        cmd = [sys.executable, __file__, "--frames", str(n), "--chunk", str(args.chunk), "--repeats", str(args.repeats), "--jaxthrow-only"]
+        cmd = [
+            sys.executable,
+            __file__,
+            "--frames",
+            str(n),
+            "--chunk",
+            str(args.chunk),
+            "--repeats",
+            str(args.repeats),
+            "--jaxthrow-only",
+        ]
         res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
         variants[f"jaxthrow [{args.xla_flags}]"] = {
-            k: (float(a), float(b)) for k, a, b in (line.split("\t") for line in res.stdout.strip().splitlines())
+            k: (float(a), float(b))
+            for k, a, b in (line.split("\t") for line in res.stdout.strip().splitlines())
         }
     print(f"{'work':<34}{'frames/s':>12}{'compile s':>11}   ratio to references")
     for vname, res in variants.items():
@@ -198,7 +215,7 @@ def main(argv=None):
             for rname, ref in refs.items():
                 for rk, rfps in ref.items():
                     if rk.split(" (")[0] == work:
-                        ratios.append(f"{fps / rfps:5.2f}x {rname.split(' ')[0]}{rk[len(work):]}")
+                        ratios.append(f"{fps / rfps:5.2f}x {rname.split(' ')[0]}{rk[len(work) :]}")
             print(f"{work:<34}{fps:>12,.0f}{tc:>11.2f}   " + "; ".join(ratios))
     for rname, ref in refs.items():
         print(f"-- {rname}")

@@ -29,13 +29,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from timing import median_time
 
 RATE_LOW, RATE_HIGH = 360.0, 2000.0
 RELEASE_BEFORE_END_S = 0.25  # the throw's events lie within -0.3 .. +0.05 s of release
-
-
 
 
 def make_trials(n, frames, noise_mm=1.0):
@@ -103,11 +100,17 @@ def bench_jaxthrow(X, repeats):
     it = np.asarray(r.iterations)
     e = np.asarray(r.residual_mm)
     return {
-        "frames": int(it.size), "fps": it.size / dt, "run_s": dt, "compile_s": tc, "iters": float(it.mean()),
-        "iters_batch": float(it.max(axis=0).mean()), "converged": float(np.asarray(r.converged).mean()),
-        "resid_mm": float(np.sqrt(np.mean(e**2))), "resid_per_trial": np.sqrt(np.mean(e**2, axis=(1, 2))),
+        "frames": int(it.size),
+        "fps": it.size / dt,
+        "run_s": dt,
+        "compile_s": tc,
+        "iters": float(it.mean()),
+        "iters_batch": float(it.max(axis=0).mean()),
+        "converged": float(np.asarray(r.converged).mean()),
+        "resid_mm": float(np.sqrt(np.mean(e**2))),
+        "resid_per_trial": np.sqrt(np.mean(e**2, axis=(1, 2))),
         "q": np.asarray(r.q),
-    }  # fmt: skip
+    }
 
 
 # ---- OpenSim (runs in its own interpreter: numpy and opensim only) ---------------------------------------
@@ -219,21 +222,35 @@ def opensim_worker(path):
         frames += len(t)
         qerr.append(float(np.abs(Q - Qref[k]).max()))
     e = 1e3 * np.asarray(errs)
-    print(json.dumps({
-        "frames": frames, "fps": frames / run_s, "run_s": run_s, "build_s": build_s,
-        "resid_mm": float(np.sqrt(np.mean(e**2))), "q_vs_jaxthrow": float(max(qerr)), "marker_check_m": check,
-        "version": osim.__version__,
-    }))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "frames": frames,
+                "fps": frames / run_s,
+                "run_s": run_s,
+                "build_s": build_s,
+                "resid_mm": float(np.sqrt(np.mean(e**2))),
+                "q_vs_jaxthrow": float(max(qerr)),
+                "marker_check_m": check,
+                "version": osim.__version__,
+            }
+        )
+    )
 
 
 def bench_opensim(python, X, t, q_ref, accuracy, trials):
     """OpenSim on the first ``trials`` trials (a dict, or a string saying why it was not measured)."""
     if not python or not Path(python).exists():
         return f"OpenSim IK not measured: no interpreter with opensim at {python!r} (set --opensim-python)"
-    probe = subprocess.run([python, "-c", "import opensim, numpy; print(opensim.__version__)"],
-                           check=False, capture_output=True, text=True)  # fmt: skip
+    probe = subprocess.run(
+        [python, "-c", "import opensim, numpy; print(opensim.__version__)"],
+        check=False,
+        capture_output=True,
+        text=True,
+    )
     if probe.returncode != 0:
-        return f"OpenSim IK not measured: `import opensim` fails in {python}: {(probe.stderr.strip().splitlines() or [''])[-1]}"
+        last = (probe.stderr.strip().splitlines() or [""])[-1]
+        return f"OpenSim IK not measured: `import opensim` fails in {python}: {last}"
     import jaxthrow as jt
 
     _, _, models = subjects(X[:trials])
@@ -242,19 +259,27 @@ def bench_opensim(python, X, t, q_ref, accuracy, trials):
         arr = {
             a: np.asarray(getattr(m, a)).tolist() for a in ("joint_position", "joint_rotation", "joint_axis")
         }
-        specs.append({
-            "dof_names": list(m.dof_names), "parents": list(m.parents), "joint_types": list(m.joint_types),
-            "position": arr["joint_position"], "rotation": arr["joint_rotation"], "axis": arr["joint_axis"],
-            "marker_names": list(m.marker_names), "marker_body": list(m.marker_body),
-            "marker_offset": np.asarray(m.marker_offset).tolist(), "q0": q_ref[k, 0].tolist(),
-            "xref": np.asarray(jt.marker_positions(m, q_ref[k, 0])).tolist(),
-        })  # fmt: skip
+        specs.append(
+            {
+                "dof_names": list(m.dof_names),
+                "parents": list(m.parents),
+                "joint_types": list(m.joint_types),
+                "position": arr["joint_position"],
+                "rotation": arr["joint_rotation"],
+                "axis": arr["joint_axis"],
+                "marker_names": list(m.marker_names),
+                "marker_body": list(m.marker_body),
+                "marker_offset": np.asarray(m.marker_offset).tolist(),
+                "q0": q_ref[k, 0].tolist(),
+                "xref": np.asarray(jt.marker_positions(m, q_ref[k, 0])).tolist(),
+            }
+        )
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "work.npz")
-        np.savez(path, specs=json.dumps(specs), X=X[:trials], t=t, Qref=q_ref[:trials],
-                 accuracy=accuracy)  # fmt: skip
-        res = subprocess.run([python, __file__, "--opensim-worker", path], check=False, capture_output=True,
-                             text=True)  # fmt: skip
+        np.savez(path, specs=json.dumps(specs), X=X[:trials], t=t, Qref=q_ref[:trials], accuracy=accuracy)
+        res = subprocess.run(
+            [python, __file__, "--opensim-worker", path], check=False, capture_output=True, text=True
+        )
     if res.returncode != 0:
         return f"OpenSim IK failed: {res.stderr.strip()[-600:]}"
     return json.loads(res.stdout.strip().splitlines()[-1])
@@ -283,8 +308,10 @@ def main(argv=None):
 
     X_low, t_low = make_trials(args.trials, args.frames)
     X_high, t_high = resample(X_low, t_low, RATE_HIGH)
-    print(f"IK, 13-DOF model, 7 markers, 1 mm noise, {args.trials} trials, float64, jax {jax.__version__}, "
-          f"{os.cpu_count()} cores; run time: median of {args.repeats}")  # fmt: skip
+    print(
+        f"IK, 13-DOF model, 7 markers, 1 mm noise, {args.trials} trials, float64, jax {jax.__version__}, "
+        f"{os.cpu_count()} cores; run time: median of {args.repeats}"
+    )
     rows = []
     for label, X, t in (
         (f"{RATE_LOW:.0f} Hz", X_low, t_low),
@@ -294,20 +321,29 @@ def main(argv=None):
         o = bench_opensim(args.opensim_python, X, t, r["q"], args.opensim_accuracy, os_trials)
         rows.append((label, X.shape[1], r, o))
 
-    print(f"\n{'grid':<18}{'frames/trial':>13}{'frames/s':>11}{'run s':>8}{'compile s':>10}"
-          f"{'LM steps/frame':>15}{'(batch max)':>12}{'converged':>10}{'rms mm':>8}")  # fmt: skip
+    print(
+        f"\n{'grid':<18}{'frames/trial':>13}{'frames/s':>11}{'run s':>8}{'compile s':>10}"
+        f"{'LM steps/frame':>15}{'(batch max)':>12}{'converged':>10}{'rms mm':>8}"
+    )
     for label, T, r, _ in rows:
-        print(f"{label:<18}{T:>13}{r['fps']:>11,.0f}{r['run_s']:>8.2f}{r['compile_s']:>10.2f}"
-              f"{r['iters']:>15.2f}{r['iters_batch']:>12.2f}{r['converged']:>10.3f}{r['resid_mm']:>8.3f}")  # fmt: skip
+        print(
+            f"{label:<18}{T:>13}{r['fps']:>11,.0f}{r['run_s']:>8.2f}{r['compile_s']:>10.2f}"
+            f"{r['iters']:>15.2f}{r['iters_batch']:>12.2f}{r['converged']:>10.3f}{r['resid_mm']:>8.3f}"
+        )
     print("  (batch max: the vmapped while_loop runs each frame until every trial's fit has stopped)")
     for label, _, r, o in rows:
         if isinstance(o, str):
             print(f"-- {label}: {o}")
             continue
-        print(f"-- OpenSim {o['version']} IK ({label}, {o['frames']:,} frames, InverseKinematicsSolver.track in a "
-              f"Python loop, accuracy {args.opensim_accuracy:g}): {o['fps']:,.0f} frames/s, set-up {o['build_s']:.2f} s, "
-              f"rms {o['resid_mm']:.3f} mm (jaxthrow on these trials {np.sqrt(np.mean(r['resid_per_trial'][:os_trials] ** 2)):.3f}), max |q - q_jaxthrow| {o['q_vs_jaxthrow']:.2e}, "
-              f"marker placement check {o['marker_check_m']:.1e} m; jaxthrow / OpenSim = {r['fps'] / o['fps']:.2f}x")  # fmt: skip
+        print(
+            f"-- OpenSim {o['version']} IK ({label}, {o['frames']:,} frames, InverseKinematicsSolver.track in a "
+            f"Python loop, accuracy {args.opensim_accuracy:g}): {o['fps']:,.0f} frames/s, "
+            f"set-up {o['build_s']:.2f} s, "
+            f"rms {o['resid_mm']:.3f} mm (jaxthrow on these trials "
+            f"{np.sqrt(np.mean(r['resid_per_trial'][:os_trials] ** 2)):.3f}), "
+            f"max |q - q_jaxthrow| {o['q_vs_jaxthrow']:.2e}, "
+            f"marker placement check {o['marker_check_m']:.1e} m; jaxthrow / OpenSim = {r['fps'] / o['fps']:.2f}x"
+        )
     return 0
 
 

@@ -405,8 +405,10 @@ def _first_tasks(env, files, out, config, read, chunk, alone):
         args = (str(out), config, read, chunk)
         parts = [[str(p) for p in files[k * chunk : (k + 1) * chunk]] for k in range(2)]
         if alone:
-            return [client.submit(cluster.batch_task, q, *args, workers=[w], pure=False).result().seconds
-                    for q, w in zip(parts, workers)]  # fmt: skip
+            return [
+                client.submit(cluster.batch_task, q, *args, workers=[w], pure=False).result().seconds
+                for q, w in zip(parts, workers)
+            ]
         futures = [
             client.submit(cluster.batch_task, q, *args, workers=[w], pure=False)
             for q, w in zip(parts, workers)
@@ -435,8 +437,10 @@ def bench_cluster(n, chunk, repeats):
     config = Config(metadata=str(table))
     out = root / "out"
     cache = jax.config.jax_compilation_cache_dir
-    print(f"cluster: {n} bundled pitches as files, chunk {chunk}, median of {repeats}; dask {distributed.__version__}; "
-          f"compilation cache {cache}")  # fmt: skip
+    print(
+        f"cluster: {n} bundled pitches as files, chunk {chunk}, median of {repeats}; dask {distributed.__version__}; "
+        f"compilation cache {cache}"
+    )
 
     def in_process():
         for i in range(0, n, chunk):
@@ -458,10 +462,19 @@ def bench_cluster(n, chunk, repeats):
 
         paths = [
             ("in this process, one chunk at a time", in_process, None),
-            *[(f"before: stages 6-8 of a step on {k} thread(s)",
-               lambda k=k: _thread_steps(files, out, config, read_trial, chunk, k), None) for k in (1, 2)],
-            *[(f"local cluster, {w} worker process(es)", lambda w=w: on_cluster(w), clients[w]) for w in (1, 2)],
-        ]  # fmt: skip
+            *[
+                (
+                    f"before: stages 6-8 of a step on {k} thread(s)",
+                    lambda k=k: _thread_steps(files, out, config, read_trial, chunk, k),
+                    None,
+                )
+                for k in (1, 2)
+            ],
+            *[
+                (f"local cluster, {w} worker process(es)", lambda w=w: on_cluster(w), clients[w])
+                for w in (1, 2)
+            ],
+        ]
         walls, cpus = {name: [] for name, _, _ in paths}, {name: [] for name, _, _ in paths}
         for _ in range(repeats):  # the paths in turn, so that the machine's other load falls on each alike
             for name, fn, client in paths:

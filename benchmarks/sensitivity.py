@@ -67,15 +67,19 @@ def gradient_cost(name, model, t, q, start, repeats, unfolded):
     print(
         f"  forward simulation: compile+run {c_f:.1f} s, run {1e3 * np.median(tf):.1f} ms (min {1e3 * tf.min():.1f})"
     )
-    print(f"  gradient (model arrays, factors, 13 amplitudes + 13 shifts): compile+run {c_g:.1f} s, run "
-          f"{1e3 * np.median(tg):.1f} ms (min {1e3 * tg.min():.1f}); gradient / forward: median of {repeats} "
-          f"ratios {np.median(tg / tf):.2f}, of the minima {tg.min() / tf.min():.2f}")  # fmt: skip
+    print(
+        f"  gradient (model arrays, factors, 13 amplitudes + 13 shifts): compile+run {c_g:.1f} s, run "
+        f"{1e3 * np.median(tg):.1f} ms (min {1e3 * tg.min():.1f}); gradient / forward: median of {repeats} "
+        f"ratios {np.median(tg / tf):.2f}, of the minima {tg.min() / tf.min():.2f}"
+    )
     if unfolded:
         fwd_u = jax.jit(lambda m, tau, q0, qd0: S.release_speed(m, inp.t, tau, q0, qd0, t_start=start))
         run_u = lambda: fwd_u(model, inp.tau, inp.q0, inp.qd0)
         c_u = timed(run_u, 1)
-        print(f"  forward, model an argument (nothing folded): compile+run {c_u:.1f} s, "
-              f"run {1e3 * timed(run_u, repeats):.1f} ms")  # fmt: skip
+        print(
+            f"  forward, model an argument (nothing folded): compile+run {c_u:.1f} s, "
+            f"run {1e3 * timed(run_u, repeats):.1f} ms"
+        )
 
 
 def main():
@@ -102,8 +106,10 @@ def main():
         args = (t[sel], pitch.q[sel], pitch.qd[sel], pitch.qdd[sel])
         c_mc = timed(lambda: S.bsip_uncertainty(model, *args, jax.random.key(0), n=a.samples), 1)
         t_mc = timed(lambda: S.bsip_uncertainty(model, *args, jax.random.key(1), n=a.samples), 3)
-        print(f"Monte-Carlo, {a.samples} models x {int(sel.sum())} frames: first call {c_mc:.1f} s, "
-              f"later call {t_mc:.1f} s ({a.samples * int(sel.sum()) / t_mc / 1e3:.0f} k model-frames/s)")  # fmt: skip
+        print(
+            f"Monte-Carlo, {a.samples} models x {int(sel.sum())} frames: first call {c_mc:.1f} s, "
+            f"later call {t_mc:.1f} s ({a.samples * int(sel.sum()) / t_mc / 1e3:.0f} k model-frames/s)"
+        )
 
 
 if __name__ == "__main__":

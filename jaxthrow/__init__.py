@@ -14,16 +14,16 @@ for _flag, _value in (("xla_cpu_use_fusion_emitters", "false"), ("xla_cpu_experi
     if _flag not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --{_flag}={_value}").strip()
 
-import jax  # noqa: E402
+import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from . import _cache  # noqa: E402
+from . import _cache
 
 if jax.config.jax_compilation_cache_dir is None:  # a second run does not compile (jaxthrow._cache)
     _cache.enable()
 
-from .dynamics import (  # noqa: E402
+from .dynamics import (
     JointLoads,
     bias_terms,
     crba,
@@ -32,8 +32,8 @@ from .dynamics import (  # noqa: E402
     mass_matrix_solve,
     rnea,
 )
-from .export import to_mjcf, to_urdf  # noqa: E402
-from .kinematics import (  # noqa: E402
+from .export import to_mjcf, to_urdf
+from .kinematics import (
     BaseMotion,
     Kinematics,
     forward_kinematics,
@@ -41,22 +41,22 @@ from .kinematics import (  # noqa: E402
     point_jacobian,
     segment_jacobian,
 )
-from .model import Joint, Model, Point, Segment  # noqa: E402
-from . import bsip, ik, kane, models, signal, synthetic  # noqa: E402
-from .ik import IKResult, inverse_kinematics  # noqa: E402
-from .iaa import (  # noqa: E402
+from .model import Joint, Model, Point, Segment
+from . import bsip, ik, kane, models, signal, synthetic
+from .ik import IKResult, inverse_kinematics
+from .iaa import (
     VELOCITY_COMPONENT_NAMES,
     component_accelerations,
     induced_accelerations,
     velocity_components,
 )
-from .io import Trial, read_c3d  # noqa: E402
-from .simulate import resimulate  # noqa: E402
-from .config import Config, load_config  # noqa: E402
-from .results import Results, load as load_results  # noqa: E402
-from .pipeline import analyze, analyze_many, clinical_moments  # noqa: E402
-from . import sensitivity  # noqa: E402
-from . import cluster  # noqa: E402  (imports Dask only when used)
+from .io import Trial, read_c3d
+from .simulate import resimulate
+from .config import Config, load_config
+from .results import Results, load as load_results
+from .pipeline import analyze, analyze_many, clinical_moments
+from . import sensitivity
+from . import cluster  # imports Dask only when used
 
 __all__ = [
     "VELOCITY_COMPONENT_NAMES",

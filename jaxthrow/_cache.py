@@ -97,10 +97,16 @@ def exported_key(name: str, args, key) -> str:
     import jaxlib
 
     parts = (
-        name, jax.__version__, jaxlib.__version__, equinox.__version__, source_hash(),
-        bool(jax.config.jax_enable_x64), os.environ.get("EQX_ON_ERROR", ""),
-        tuple((tuple(a.shape), str(a.dtype)) for a in args), key,
-    )  # fmt: skip
+        name,
+        jax.__version__,
+        jaxlib.__version__,
+        equinox.__version__,
+        source_hash(),
+        bool(jax.config.jax_enable_x64),
+        os.environ.get("EQX_ON_ERROR", ""),
+        tuple((tuple(a.shape), str(a.dtype)) for a in args),
+        key,
+    )
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:40]
 
 
@@ -134,7 +140,7 @@ def _load_or_export(name, k, fn, args):
             n = int.from_bytes(blob[:8], "little")
             meta = json.loads(blob[8 : 8 + n])
             return jax.jit(jax.export.deserialize(bytearray(blob[8 + n :])).call), meta
-        except Exception:  # noqa: BLE001, S110 - any unreadable file: traced afresh and replaced below
+        except Exception:  # any unreadable file: traced afresh and replaced below
             pass
     found = []
 
@@ -169,7 +175,7 @@ def _load_or_export(name, k, fn, args):
 def _serializable() -> bool:
     """Whether ``jax.export`` can serialize here (it needs the ``flatbuffers`` package)."""
     try:
-        import flatbuffers  # noqa: F401
+        import flatbuffers  # noqa: F401  (imported only to learn whether it is installed)
     except ImportError:
         return False
     return True

@@ -90,7 +90,7 @@ def branched_error_if(x, pred, index, messages):
         if not np.any(np.asarray(pred)):
             return x
         if not isinstance(index, jax.core.Tracer):
-            raise ValueError(messages[int(np.max(np.asarray(index)))])  # noqa: TRY004 - a value's check
+            raise ValueError(messages[int(np.max(np.asarray(index)))])  # a value's check
     found.append((unvmap_any(jnp.asarray(pred)), unvmap_max(jnp.asarray(index)), tuple(messages)))
     return x
 

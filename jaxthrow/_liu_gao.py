@@ -69,8 +69,12 @@ def liu_gao(
     :func:`jaxthrow.models.hirashima2008` (same endpoint definitions). Named points ``SHO, ELB, WR, MP``. The
     trunk's motion is given at run time by a ``BaseMotion``.
     """
-    for name, x in (("upper_arm_length", upper_arm_length), ("forearm_length", forearm_length),
-                    ("hand_length", hand_length), ("body_mass", body_mass)):  # fmt: skip
+    for name, x in (
+        ("upper_arm_length", upper_arm_length),
+        ("forearm_length", forearm_length),
+        ("hand_length", hand_length),
+        ("body_mass", body_mass),
+    ):
         if not np.isfinite(x) or x <= 0:
             raise ValueError(f"liu_gao: {name} = {x}, expected a finite value > 0")
     X, Y, Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
@@ -129,8 +133,15 @@ def liu_gao_from_hirashima(model13: Model, q, qd, qdd) -> tuple[Model, BaseMotio
     arm = liu_gao(ball_mass=BALL_MASS if "ball" in segs else None)
     i7 = jnp.array([arm.dof_index("elbow_PS"), arm.dof_index("wrist_UR")])
     arm = eqx.tree_at(
-        lambda m: (m.joint_position, m.joint_rotation, m.segment_mass, m.segment_com, m.segment_inertia,
-                   m.marker_offset, m.gravity),
+        lambda m: (
+            m.joint_position,
+            m.joint_rotation,
+            m.segment_mass,
+            m.segment_com,
+            m.segment_inertia,
+            m.marker_offset,
+            m.gravity,
+        ),
         arm,
         (
             arm.joint_position.at[i7].set(model13.joint_position[jnp.array([el, wr])]),
@@ -141,7 +152,7 @@ def liu_gao_from_hirashima(model13: Model, q, qd, qdd) -> tuple[Model, BaseMotio
             arm.marker_offset.at[arm.marker_index("MP")].set(mp),
             model13.gravity,
         ),
-    )  # fmt: skip
+    )
     k = forward_kinematics(model13, q, qd, qdd)
     Rt, Rs, s = k.R[t], model13.joint_rotation[sh], model13.joint_position[sh]
     w, dw = k.w[t], k.dw[t]

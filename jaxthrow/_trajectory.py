@@ -59,7 +59,7 @@ def banded_cholesky(diag, off):
         Akk, Ak = a  # Ak[j] = A[k, k-1-j]
         new = []
         for i in range(d):  # column c = k-d+i, window row i
-            B = Ak[d - 1 - i] - sum(new[l] @ window[i, d + l - i].T for l in range(i))
+            B = Ak[d - 1 - i] - sum(new[m] @ window[i, d + m - i].T for m in range(i))
             new.append(_back(window[i, d], B))
         S = Akk - sum(Lki @ Lki.T for Lki in new)
         Lkk = jnp.linalg.cholesky(S)
@@ -95,7 +95,8 @@ def banded_cholesky_solve(diag, off, b):
 
 
 def difference_bands(T: int, order: int):
-    """Bands of ``D^T D`` (``D``: the ``(T - order, T)`` order-th difference, no ``dt``): ``(diag (T,), off (T, order))``
+    """Bands of ``D^T D`` (``D``: the ``(T - order, T)`` order-th difference, no ``dt``):
+    ``(diag (T,), off (T, order))``
     with ``off[k, j] = (D^T D)[k, k-1-j]`` (0 where ``k-1-j < 0``). NumPy, static."""
     c = np.array([(-1.0) ** (order - j) * comb(order, j) for j in range(order + 1)])
     D = np.zeros((max(T - order, 0), T))
@@ -179,7 +180,8 @@ def fit_trajectory(
     """Joint angles ``q (T, nq)`` of all frames of ``X (T, n_markers, 3)`` (m, ``model.marker_names`` order) at once,
     minimising the module's ``c(q)``, from ``q_init (T, nq)`` (e.g. per-frame :func:`jaxthrow.inverse_kinematics`).
 
-    ``W``: marker weights ``()``, ``(n_markers,)`` or ``(T, n_markers)`` (e.g. ``1 / sigma^2``, m^-2), >= 0; ``dt`` the frame
+    ``W``: marker weights ``()``, ``(n_markers,)`` or ``(T, n_markers)`` (e.g. ``1 / sigma^2``, m^-2), >= 0;
+    ``dt`` the frame
     interval (s); ``lam`` ``()`` or ``(nq,)``, >= 0, the prior's weight per DOF (:func:`smoothness_weight`; 0: each
     frame fitted alone, as per-frame IK); ``order`` the difference penalised (2: acceleration, 3: jerk), static.
     At most ``iterations`` Levenberg-Marquardt steps, converged when the step is below ``tol`` in every DOF and

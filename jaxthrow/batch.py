@@ -82,8 +82,14 @@ def _saved_config(path: Path) -> Config | None:
         return None
 
 
-def run_step(paths: Sequence[Path], out: Path, config: Config, read: Callable, chunk: int,
-             progress: Callable[[str, int, int], None] | None = None) -> tuple[list[str], dict[str, str]]:  # fmt: skip
+def run_step(
+    paths: Sequence[Path],
+    out: Path,
+    config: Config,
+    read: Callable,
+    chunk: int,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> tuple[list[str], dict[str, str]]:
     """One step of a batch: read the trial files ``paths`` (``read(path)``; a ``ValueError`` is that trial's
     failure), analyse them (one compiled call of ``chunk`` trials, padded) and save each trial's folder.
     Returns the files done and ``{file: why}`` of those that failed (their stale folders removed: a ``--force``
@@ -110,9 +116,18 @@ def run_step(paths: Sequence[Path], out: Path, config: Config, read: Callable, c
     return [str(p) for p in paths if str(p) not in failures], failures
 
 
-def run(files: Sequence[Path], out: str | os.PathLike, config: Config, read: Callable, *, force: bool = False,
-        chunk: int = 8, progress: Callable[[str, int, int], None] | None = None,
-        log: Callable[[str], None] = print, client=None) -> tuple[Results, int]:  # fmt: skip
+def run(
+    files: Sequence[Path],
+    out: str | os.PathLike,
+    config: Config,
+    read: Callable,
+    *,
+    force: bool = False,
+    chunk: int = 8,
+    progress: Callable[[str, int, int], None] | None = None,
+    log: Callable[[str], None] = print,
+    client=None,
+) -> tuple[Results, int]:
     """Analyse the trial ``files`` into ``out`` (module docstring); ``read(path)`` reads one (a
     ``ValueError`` is that trial's failure). Returns the combined :class:`Results` of every trial done (its
     ``failures``: this run's) and the number skipped as done before. ``log`` gets one line per failure.

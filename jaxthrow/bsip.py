@@ -269,9 +269,16 @@ def _parse_row(cells: dict[str, str], where: str) -> Row:
     if math.isnan(mass_fraction) and math.isnan(mass_reg[0]):
         raise ValueError(f"{where}: no mass: give mass_fraction or the mass regression mass_a0..a2")
     return Row(
-        cells["segment"], cells["sex"], cells["proximal"], cells["distal"], mass_fraction, com_fraction,
-        radii, mass_reg, (inertia[0:3], inertia[3:6], inertia[6:9]),
-    )  # fmt: skip
+        cells["segment"],
+        cells["sex"],
+        cells["proximal"],
+        cells["distal"],
+        mass_fraction,
+        com_fraction,
+        radii,
+        mass_reg,
+        (inertia[0:3], inertia[3:6], inertia[6:9]),
+    )
 
 
 # Endpoint definitions that the model's markers measure, per segment, in order of preference: the first one

@@ -4,7 +4,8 @@ together with the poses of many frames.
 Unknowns of the 13-DOF model: ``theta = (s, l_u, l_f, c, a, o)`` — the shoulder joint centre ``s (3,)`` in the
 trunk frame, the upper arm ``l_u`` (shoulder -> elbow centre) and forearm ``l_f`` (elbow -> wrist centre)
 lengths, the elbow's anatomy ``c, a``: its carrying angle (:func:`jaxthrow.models.hirashima2008`) and the
-tilts of the flexion axis (toward the humerus, 1) and of the pronation axis (2) in their bodies, and every marker's offset ``o_m (3,)``
+tilts of the flexion axis (toward the humerus, 1) and of the pronation axis (2) in their bodies, and every
+marker's offset ``o_m (3,)``
 in its body — and the poses ``q_k`` of ``K`` frames. A hinge normal to the humerus and a pronation axis along
 the forearm, which real arms do not have, would make the fit twist the humerus to follow the forearm: on the
 bundled pitches that inflated the shoulder's internal-rotation speed by 10-30 %. The cost
@@ -155,9 +156,13 @@ def calibrate(model: Model, X, W, q_init, prior: Prior, iterations: int = ITERAT
         ok = cn < c
         done = (ok & (c - cn < RTOL * c)) | (lam > 1e8)
         return (
-            jnp.where(ok, q + dq, q), jnp.where(ok, theta + dt, theta), jnp.where(ok, lam / 3.0, lam * 4.0),
-            jnp.where(ok, cn, c), k + 1, done,
-        )  # fmt: skip
+            jnp.where(ok, q + dq, q),
+            jnp.where(ok, theta + dt, theta),
+            jnp.where(ok, lam / 3.0, lam * 4.0),
+            jnp.where(ok, cn, c),
+            k + 1,
+            done,
+        )
 
     q = jnp.asarray(q_init)
     s = (q, theta0, jnp.asarray(1e-3), cost(q, theta0), jnp.asarray(0), jnp.asarray(False))

@@ -75,16 +75,28 @@ def problems(prepared, config: Config | None = None) -> list[str]:
                 f"set checks.{key} in the configuration"
             )
 
-    outside("body mass", prepared.body_mass_kg, "body_mass_kg", config.check_body_mass_kg, "kg",
-            "is it in kg (subject.body_mass_kg, --body-mass or the metadata)?")  # fmt: skip
+    outside(
+        "body mass",
+        prepared.body_mass_kg,
+        "body_mass_kg",
+        config.check_body_mass_kg,
+        "kg",
+        "is it in kg (subject.body_mass_kg, --body-mass or the metadata)?",
+    )
     height = getattr(prepared.trial, "height", None)
     if height is not None:
         outside(
             "height", float(height), "height_m", config.check_height_m, "m", "is it in metres (the metadata)?"
         )
     for key, length in segment_lengths(prepared.markers).items():
-        outside(f"{_NAMES[key]} (median)", length, key, getattr(config, key), "m",
-                UNITS_HINT + " Does the mapping give the right markers?")  # fmt: skip
+        outside(
+            f"{_NAMES[key]} (median)",
+            length,
+            key,
+            getattr(config, key),
+            "m",
+            UNITS_HINT + " Does the mapping give the right markers?",
+        )
     tilt = trunk_tilt_deg(prepared.markers)
     if not tilt <= config.trunk_tilt_max_deg:
         out.append(

@@ -9,7 +9,6 @@
   local Dask cluster, ``--scheduler ADDRESS`` on a running one (:mod:`jaxthrow.cluster`).
 - ``jaxthrow report DIR``: redraw the figures and report of a saved results folder (its title kept).
 - ``jaxthrow --version``; ``jaxthrow`` alone prints the usage.
-- ``jaxthrow preview [FILE.c3d ...]``: a one-frame look at real pitches (13-DOF model and 7-DOF arm).
 """
 
 from __future__ import annotations
@@ -33,20 +32,37 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _common(p: argparse.ArgumentParser):
-    p.add_argument("--mapping", metavar="M.toml", help="marker mapping: a bundled name or a TOML file "
-                   "(default: the config's, driveline)")  # fmt: skip
-    p.add_argument("--config", metavar="C.toml",
-                   help="analysis configuration: a TOML file (keys: see jaxthrow.config) or a bundled one's name "
-                   "(driveline: Driveline's processing)")  # fmt: skip
+    p.add_argument(
+        "--mapping",
+        metavar="M.toml",
+        help="marker mapping: a bundled name or a TOML file (default: the config's, driveline)",
+    )
+    p.add_argument(
+        "--config",
+        metavar="C.toml",
+        help="analysis configuration: a TOML file (keys: see jaxthrow.config) or a bundled one's name "
+        "(driveline: Driveline's processing)",
+    )
     p.add_argument("--body-mass", type=float, metavar="KG", help="body mass, for files without metadata")
     p.add_argument("--hand", choices=("right", "left"), help="throwing hand (default: the faster wrist)")
-    p.add_argument("--metadata", metavar="TABLE.csv", help="per-trial metadata, one row per trial file (body "
-                   "mass, height, hand, release time, name; the OpenBiomechanics metadata.csv as it comes; other "
-                   "columns: [metadata] in the config)")
-    p.add_argument("--cache-dir", metavar="DIR", help="JAX's compilation cache (default: $JAXTHROW_CACHE_DIR, "
-                   "else ~/.cache/jaxthrow/jax); off: none")
-    p.add_argument("--units", choices=("m", "cm", "mm"), help="unit of CSV files and of TRC files without "
-                   "one in their header (default: the mapping's meta.units; a C3D's or TRC's own units win)")
+    p.add_argument(
+        "--metadata",
+        metavar="TABLE.csv",
+        help="per-trial metadata, one row per trial file (body "
+        "mass, height, hand, release time, name; the OpenBiomechanics metadata.csv as it comes; other "
+        "columns: [metadata] in the config)",
+    )
+    p.add_argument(
+        "--cache-dir",
+        metavar="DIR",
+        help="JAX's compilation cache (default: $JAXTHROW_CACHE_DIR, else ~/.cache/jaxthrow/jax); off: none",
+    )
+    p.add_argument(
+        "--units",
+        choices=("m", "cm", "mm"),
+        help="unit of CSV files and of TRC files without "
+        "one in their header (default: the mapping's meta.units; a C3D's or TRC's own units win)",
+    )
 
 
 def _version() -> str:
@@ -62,39 +78,61 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="jaxthrow", description="Differentiable biomechanics of overarm throwing.")
     p.add_argument("--version", action="version", version=f"jaxthrow {_version()}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
-    d = sub.add_parser("demo", help="the whole pipeline on the embedded synthetic pitch",
-                       description="Analyse the embedded synthetic fastball; write results, figures and a report.")
+    d = sub.add_parser(
+        "demo",
+        help="the whole pipeline on the embedded synthetic pitch",
+        description="Analyse the embedded synthetic fastball; write results, figures and a report.",
+    )
     d.add_argument("--out", default="out/demo", metavar="DIR", help="output folder (default: out/demo)")
-    a = sub.add_parser("analyze", help="analyse one trial (C3D, TRC or CSV)",
-                       description="Analyse one trial and write results, figures and a report.")
+    a = sub.add_parser(
+        "analyze",
+        help="analyse one trial (C3D, TRC or CSV)",
+        description="Analyse one trial and write results, figures and a report.",
+    )
     a.add_argument("file", metavar="FILE", help="a .c3d, .trc or .csv marker file")
     a.add_argument("--out", metavar="DIR", help="output folder (default: out/<file name>)")
     a.add_argument("--no-figures", action="store_true", help="skip the figures")
     _common(a)
-    b = sub.add_parser("batch", help="analyse every trial in a folder",
-                       description="Analyse every .c3d/.trc/.csv file in a folder (vmapped, a chunk at a time).")
+    b = sub.add_parser(
+        "batch",
+        help="analyse every trial in a folder",
+        description="Analyse every .c3d/.trc/.csv file in a folder (vmapped, a chunk at a time).",
+    )
     b.add_argument("folder", metavar="DIR", help="folder of trial files")
     b.add_argument("--out", required=True, metavar="DIR", help="output folder")
     b.add_argument("--no-figures", action="store_true", help="skip the per-trial figures")
-    b.add_argument("--chunk", type=int, default=8, metavar="N", help="trials vmapped per compiled call (default "
-                   "8); a step (a task on a cluster) is one chunk, written when done")
+    b.add_argument(
+        "--chunk",
+        type=int,
+        default=8,
+        metavar="N",
+        help="trials vmapped per compiled call (default "
+        "8); a step (a task on a cluster) is one chunk, written when done",
+    )
     on = b.add_mutually_exclusive_group()
-    on.add_argument("--workers", type=int, metavar="N", help="run on a local Dask cluster of N worker processes, "
-                    "one thread each (needs jaxthrow[cluster]; default: this process, one chunk at a time)")
-    on.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster whose scheduler is at ADDRESS "
-                    "(tcp://host:port, or a scheduler file); its workers must see DIR and --out at the same paths")
-    b.add_argument("--force", action="store_true", help="redo the trials already done in --out (default: skip "
-                   "them; a rerun resumes an interrupted batch)")
+    on.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="run on a local Dask cluster of N worker processes, "
+        "one thread each (needs jaxthrow[cluster]; default: this process, one chunk at a time)",
+    )
+    on.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask cluster whose scheduler is at ADDRESS "
+        "(tcp://host:port, or a scheduler file); its workers must see DIR and --out at the same paths",
+    )
+    b.add_argument(
+        "--force",
+        action="store_true",
+        help="redo the trials already done in --out (default: skip "
+        "them; a rerun resumes an interrupted batch)",
+    )
     _common(b)
     r = sub.add_parser("report", help="redraw the figures and report of a results folder")
     r.add_argument("folder", metavar="DIR", help="a folder written by analyze, batch or demo")
-    v = sub.add_parser("preview", help="one-frame preview on real pitches (13-DOF and 7-DOF models)",
-                       description="A one-frame preview (joint angles, torques of the 13-DOF model and the 7-DOF "
-                       "arm) on the bundled Driveline pitches, or on the given C3D files (Driveline markers).")
-    v.add_argument("files", nargs="*", metavar="FILE.c3d", help="C3D files (default: the bundled pitches)")
-    v.add_argument("--body-mass", type=float, metavar="KG", help="body mass, for files without bundled metadata")
-    v.add_argument("--hand", choices=("right", "left"), help="throwing hand (default: the faster wrist)")
-    return p  # fmt: skip
+    return p
 
 
 def read_trial(path: str | os.PathLike, units: str | None = None):
@@ -103,8 +141,11 @@ def read_trial(path: str | os.PathLike, units: str | None = None):
     from .io import read_c3d, read_csv_markers, read_trc
 
     path = Path(path)
-    readers = {".c3d": read_c3d, ".trc": lambda p: read_trc(p, default_units=units),
-               ".csv": lambda p: read_csv_markers(p, units=units or "m")}  # fmt: skip
+    readers = {
+        ".c3d": read_c3d,
+        ".trc": lambda p: read_trc(p, default_units=units),
+        ".csv": lambda p: read_csv_markers(p, units=units or "m"),
+    }
     if path.is_dir():
         raise UsageError(f"{path}: is a folder: use `jaxthrow batch {path} --out DIR` for a folder of trials")
     if path.suffix.lower() not in readers:
@@ -155,7 +196,9 @@ class _Progress:
     def __call__(self, stage: str, done: int, total: int):
         n = 30 * done // max(total, 1)
         end = "\n" if done == total else ""
-        print(f"\r{stage:<8} [{'#' * n}{'.' * (30 - n)}] {done}/{total}", end=end, file=sys.stderr, flush=True)
+        print(
+            f"\r{stage:<8} [{'#' * n}{'.' * (30 - n)}] {done}/{total}", end=end, file=sys.stderr, flush=True
+        )
 
 
 def _analyze(args) -> int:
@@ -168,12 +211,16 @@ def _analyze(args) -> int:
     out = Path(args.out or Path("out") / Path(args.file).stem)
     print(f"analysing {args.file} ...", flush=True)
     results = analyze(trial, config)
-    paths = report.write(results, out, figures=not args.no_figures, title=f"jaxthrow analysis of {Path(args.file).name}")
+    paths = report.write(
+        results, out, figures=not args.no_figures, title=f"jaxthrow analysis of {Path(args.file).name}"
+    )
     s = results.summary[0]
-    print(f"{s['trial']}: release hand speed {s['release_hand_speed_m_s']:.1f} m/s, shoulder IR velocity peak "
-          f"{s['shoulder_ir_velocity_peak_deg_s']:.0f} deg/s, elbow varus moment peak "
-          f"{s['elbow_varus_moment_peak_Nm']:.0f} N m, marker residual {s['marker_residual_mean_mm']:.1f} mm; "
-          f"read as: {'; '.join(read_as(results[0]))}")  # fmt: skip
+    print(
+        f"{s['trial']}: release hand speed {s['release_hand_speed_m_s']:.1f} m/s, shoulder IR velocity peak "
+        f"{s['shoulder_ir_velocity_peak_deg_s']:.0f} deg/s, elbow varus moment peak "
+        f"{s['elbow_varus_moment_peak_Nm']:.0f} N m, marker residual {s['marker_residual_mean_mm']:.1f} mm; "
+        f"read as: {'; '.join(read_as(results[0]))}"
+    )
     print(f"wrote {len(paths)} files to {out}/ ; read {out / 'report.md'}")
     return 0
 
@@ -236,12 +283,23 @@ def _batch(args) -> int:
     if args.chunk < 1:
         raise UsageError(f"--chunk {args.chunk}: expected a positive number of trials")
     with _client(args) as client:
-        results, skipped = batch.run(files, args.out, config, read, force=args.force, chunk=args.chunk,
-                                     progress=progress, log=log, client=client)
+        results, skipped = batch.run(
+            files,
+            args.out,
+            config,
+            read,
+            force=args.force,
+            chunk=args.chunk,
+            progress=progress,
+            log=log,
+            client=client,
+        )
     if not ended[0]:
         print(file=sys.stderr)
     if skipped:
-        print(f"{skipped} of {len(files)} trials were done before in {args.out}/: skipped (--force redoes them)")
+        print(
+            f"{skipped} of {len(files)} trials were done before in {args.out}/: skipped (--force redoes them)"
+        )
     title = f"jaxthrow batch of {folder}"
     if results.datasets:
         paths = report.write(results, args.out, figures=not args.no_figures, title=title)
@@ -249,7 +307,10 @@ def _batch(args) -> int:
         paths = report.write(results, args.out, figures=False, title=title, save=False)
     print(f"{len(results.datasets)} of {len(files)} trials analysed; wrote {len(paths)} files to {args.out}/")
     if results.failures:
-        print(f"{len(results.failures)} failed: " + ", ".join(Path(f).name for f in results.failures), file=sys.stderr)
+        print(
+            f"{len(results.failures)} failed: " + ", ".join(Path(f).name for f in results.failures),
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -277,10 +338,6 @@ def main(argv=None) -> int:
 
             paths = report.regenerate(args.folder)
             print(f"wrote {len(paths)} files to {args.folder}/")
-        else:
-            from . import preview
-
-            preview.run(args.files, handedness=args.hand, body_mass=args.body_mass)
     except (UsageError, ValueError) as e:
         print("jaxthrow: error: " + " ".join(str(e).split()), file=sys.stderr)
         return 2

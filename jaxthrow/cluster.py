@@ -122,8 +122,11 @@ def batch_task(paths: Sequence[str], out: str, config, read: Callable, chunk: in
 
     t = time.perf_counter()
     with _ONE:
-        missing = {str(p): f"{p}: no such file on worker {worker_name()} (the workers must share the trial folder)"
-                   for p in paths if not Path(p).is_file()}  # fmt: skip
+        missing = {
+            str(p): f"{p}: no such file on worker {worker_name()} (the workers must share the trial folder)"
+            for p in paths
+            if not Path(p).is_file()
+        }
         done, failures = run_step(
             [Path(p) for p in paths if str(p) not in missing], Path(out), config, read, chunk
         )
@@ -158,7 +161,7 @@ def _tasks(client, fn: Callable, parts: Sequence, args: tuple, done: Callable[[i
         future = client.submit(fn, parts[k], *args, pure=False)
         try:
             result = future.result()
-        except Exception as e:  # noqa: BLE001 - the chunk's trials fail, the batch goes on
+        except Exception as e:  # the chunk's trials fail, the batch goes on
             result = e
         done(k, result)
         k += 1
@@ -168,7 +171,7 @@ def _tasks(client, fn: Callable, parts: Sequence, args: tuple, done: Callable[[i
     for future in d.as_completed(futures):
         try:
             result = future.result()
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             result = e
         done(futures[future], result)
         future.release()
@@ -178,9 +181,16 @@ def _analysed(result) -> bool:
     return bool(result.done) if isinstance(result, Task) else bool(result[0])
 
 
-def run_batch(client, todo: Sequence[Path], out: Path, config, read: Callable, chunk: int,
-              progress: Callable[[str, int, int], None] | None = None,
-              log: Callable[[str], None] = print) -> dict[str, str]:  # fmt: skip
+def run_batch(
+    client,
+    todo: Sequence[Path],
+    out: Path,
+    config,
+    read: Callable,
+    chunk: int,
+    progress: Callable[[str, int, int], None] | None = None,
+    log: Callable[[str], None] = print,
+) -> dict[str, str]:
     """The trial files ``todo`` of a batch into ``out`` on ``client``'s workers, ``chunk`` a task
     (:func:`batch_task`); ``progress("analyze", done, total)`` as tasks complete, ``log`` one line per failed
     trial. Returns ``{file: why}`` of the trials that failed (:func:`jaxthrow.batch.run`)."""
@@ -201,8 +211,9 @@ def run_batch(client, todo: Sequence[Path], out: Path, config, read: Callable, c
     return {str(p): failures[str(p)] for p in todo if str(p) in failures}
 
 
-def analyze_many(trials: Sequence, config, client, chunk: int = 8,
-                 progress: Callable[[str, int, int], None] | None = None):  # fmt: skip
+def analyze_many(
+    trials: Sequence, config, client, chunk: int = 8, progress: Callable[[str, int, int], None] | None = None
+):
     """:func:`jaxthrow.pipeline.analyze_many` with each chunk of ``chunk`` trials a task on ``client``'s workers
     (:func:`analyze_task`); the trials are sent to the workers, the results come back (nothing is written).
     The same :class:`jaxthrow.results.Results`, bit for bit, as in one process with the same chunks."""

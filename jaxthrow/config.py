@@ -36,7 +36,8 @@ Sections and keys (defaults in brackets):
     ``"angles"``: fit the unfiltered (resampled) markers, then low-pass each joint coordinate at ``cutoff_hz``
     (the markers' low-pass bends their paths through fast turns, so that no rigid pose fits them: on the
     synthetic pitch at 200 Hz with 1 mm noise this falsely raises shoulder_ED's peak speed from 98 to
-    ~760 deg/s; filtering the angles instead keeps it at 89-106 deg/s). The grid must reach well above the signal: with the 30 Hz grid common at
+    ~760 deg/s; filtering the angles instead keeps it at 89-106 deg/s). The grid must reach well above the
+    signal: with the 30 Hz grid common at
     lower rates, the noise line of a fast hand marker at 200 Hz still holds signal and the cutoff falls to
     ~11 Hz (measured on the synthetic pitch; "auto" gives 14-22 Hz, the paper reports 14.1 and 20.1 Hz).
 ``[resample]``
@@ -103,8 +104,10 @@ class Config:
 
     mapping: str = _f("markers", "bundled mapping name or path of a mapping TOML", "driveline")
     handedness: str = _f("markers", '"right", "left" or "auto" (the faster wrist)', "auto")
-    units: str | None = _f("markers", 'unit of CSV (and header-less TRC) files: "m", "cm" or "mm"; absent: the '
-                           "mapping's meta.units")  # fmt: skip
+    units: str | None = _f(
+        "markers",
+        'unit of CSV (and header-less TRC) files: "m", "cm" or "mm"; absent: the mapping\'s meta.units',
+    )
     max_fill_s: float = _f("gaps", "longest gap filled by a cubic spline (s; 0: none)", 0.03)
     body_mass_kg: float | None = _f("subject", "body mass; absent: the trial's metadata")
     bsip: str = _f("subject", '"de_leva", "ae1992" or a CSV path', "de_leva")
@@ -113,11 +116,14 @@ class Config:
     metadata: str | None = _f("subject", "CSV table, one row per trial (jaxthrow.metadata); absent: none")
     cutoff_hz: float | str = _f("filter", 'fixed cutoff (Hz) or "residual" (per marker)', "residual")
     residual_grid_hz: tuple[float, float, float] | str = _f(
-        "filter", 'first, last, step (Hz), or "auto": 1 Hz to a quarter of the sampling rate by 0.5 Hz', "auto"
+        "filter",
+        'first, last, step (Hz), or "auto": 1 Hz to a quarter of the sampling rate by 0.5 Hz',
+        "auto",
     )
     order: int = _f("filter", "Butterworth order of each pass (2: 4th-order zero-lag)", 2)
-    domain: str = _f("filter", '"markers" (filter markers, then IK: the paper) or "angles" (IK, then filter q)',
-                     "markers")  # fmt: skip
+    domain: str = _f(
+        "filter", '"markers" (filter markers, then IK: the paper) or "angles" (IK, then filter q)', "markers"
+    )
     rate_hz: float = _f("resample", "spline resampling rate (Hz)", 2000.0)
     method: str = _f("release", '"peak_speed" (of marker, plus offset_s) or "metadata"', "peak_speed")
     marker: str = _f("release", "the marker whose peak speed marks release", "MP")
@@ -126,41 +132,65 @@ class Config:
     end_s: float = _f("window", "analysed span to (s)", 0.05)
     integral_start_s: float = _f("window", "integrated contributions from (s)", -0.2)
     resimulation_start_s: float = _f("window", "forward re-simulation from (s)", -0.15)
-    ik_markers: str = _f("ik", '"lab" (the mapping\'s lab markers), "virtual" (the seven) or "auto"', "auto",
-                         key="markers")
-    ik_method: str = _f("ik", '"frames" (each frame apart) or "trajectory" (all frames, a smoothness prior)',
-                        "frames", key="method")
-    ik_smoothing: int = _f("ik", "with method = 'trajectory': the difference penalised (2: acceleration, 3: jerk)",
-                           3, key="smoothing")
+    ik_markers: str = _f(
+        "ik", '"lab" (the mapping\'s lab markers), "virtual" (the seven) or "auto"', "auto", key="markers"
+    )
+    ik_method: str = _f(
+        "ik",
+        '"frames" (each frame apart) or "trajectory" (all frames, a smoothness prior)',
+        "frames",
+        key="method",
+    )
+    ik_smoothing: int = _f(
+        "ik",
+        "with method = 'trajectory': the difference penalised (2: acceleration, 3: jerk)",
+        3,
+        key="smoothing",
+    )
     iterations: int = _f("ik", "Levenberg-Marquardt steps per frame at most", 50)
-    calibration_frames: int = _f("calibration", "frames fitted with the subject's parameters", 60, key="frames")
-    calibration_iterations: int = _f("calibration", "Levenberg-Marquardt steps at most", 100, key="iterations")
+    calibration_frames: int = _f(
+        "calibration", "frames fitted with the subject's parameters", 60, key="frames"
+    )
+    calibration_iterations: int = _f(
+        "calibration", "Levenberg-Marquardt steps at most", 100, key="iterations"
+    )
     marker_sd_mm: float = _f("calibration", "a weight-1 marker's expected misfit (mm)", 10.0)
     length_sd_mm: float = _f("calibration", "shoulder centre and arm lengths about the measured (mm)", 10.0)
     angle_sd_deg: float = _f("calibration", "elbow axes and carrying angle about a plain hinge (deg)", 10.0)
     offset_sd_mm: float = _f("calibration", "marker offsets about their guesses (mm)", 10.0)
     metadata_file: str = _f("metadata", "column: the trial's file name or stem", "filename_new", key="file")
     metadata_trial: str = _f("metadata", "column: the trial's name", "session_pitch", key="trial")
-    metadata_body_mass_kg: str = _f("metadata", "column: body mass (kg)", "session_mass_kg", key="body_mass_kg")
+    metadata_body_mass_kg: str = _f(
+        "metadata", "column: body mass (kg)", "session_mass_kg", key="body_mass_kg"
+    )
     metadata_height_m: str = _f("metadata", "column: height (m)", "session_height_m", key="height_m")
-    metadata_handedness: str = _f("metadata", "column: throwing hand (right/left)", "handedness",
-                                  key="handedness")
-    metadata_release_time_s: str = _f("metadata", "column: release (s from the first frame)", "release_time_s",
-                                      key="release_time_s")
-    check_body_mass_kg: tuple[float, float] = _f("checks", "plausible body mass [low, high] (kg)", (30.0, 200.0),
-                                                 key="body_mass_kg")
-    check_height_m: tuple[float, float] = _f("checks", "plausible height [low, high] (m)", (1.2, 2.3),
-                                             key="height_m")
+    metadata_handedness: str = _f(
+        "metadata", "column: throwing hand (right/left)", "handedness", key="handedness"
+    )
+    metadata_release_time_s: str = _f(
+        "metadata", "column: release (s from the first frame)", "release_time_s", key="release_time_s"
+    )
+    check_body_mass_kg: tuple[float, float] = _f(
+        "checks", "plausible body mass [low, high] (kg)", (30.0, 200.0), key="body_mass_kg"
+    )
+    check_height_m: tuple[float, float] = _f(
+        "checks", "plausible height [low, high] (m)", (1.2, 2.3), key="height_m"
+    )
     trunk_length_m: tuple[float, float] = _f("checks", "median T-LOW -> T-UP [low, high] (m)", (0.1, 0.9))
     upper_arm_length_m: tuple[float, float] = _f("checks", "median SHO -> ELB [low, high] (m)", (0.15, 0.5))
-    forearm_length_m: tuple[float, float] = _f("checks", "median ELB -> wrist centre [low, high] (m)",
-                                               (0.15, 0.45))
-    hand_length_m: tuple[float, float] = _f("checks", "median wrist centre -> MP [low, high] (m)", (0.02, 0.3))
+    forearm_length_m: tuple[float, float] = _f(
+        "checks", "median ELB -> wrist centre [low, high] (m)", (0.15, 0.45)
+    )
+    hand_length_m: tuple[float, float] = _f(
+        "checks", "median wrist centre -> MP [low, high] (m)", (0.02, 0.3)
+    )
     hand_speed_max_m_s: float = _f("checks", "peak speed of MP at most (m/s)", 60.0)
-    trunk_tilt_max_deg: float = _f("checks", "median tilt of T-LOW -> T-UP from the vertical at most (deg)", 60.0)
+    trunk_tilt_max_deg: float = _f(
+        "checks", "median tilt of T-LOW -> T-UP from the vertical at most (deg)", 60.0
+    )
 
     def __post_init__(self):
-        e = lambda msg: ValueError(f"config: {msg}")  # noqa: E731
+        e = lambda msg: ValueError(f"config: {msg}")
         if self.handedness not in ("right", "left", "auto"):
             raise e(f"markers.handedness = {self.handedness!r}, expected 'right', 'left' or 'auto'")
         if self.units is not None and self.units not in ("m", "cm", "mm"):
@@ -186,13 +216,17 @@ class Config:
             if g != "auto":
                 raise e(f"filter.residual_grid_hz = {g!r}, expected [first, last, step] (Hz) or 'auto'")
         elif len(g) != 3 or not 0 < g[0] < g[1] or not g[2] > 0:
-            raise e(f"filter.residual_grid_hz = {list(g)}, expected [first, last, step] with 0 < first < last")
+            raise e(
+                f"filter.residual_grid_hz = {list(g)}, expected [first, last, step] with 0 < first < last"
+            )
         else:
             object.__setattr__(self, "residual_grid_hz", tuple(float(x) for x in g))
         if self.domain not in ("markers", "angles"):
             raise e(f"filter.domain = {self.domain!r}, expected 'markers' or 'angles'")
         if self.domain == "angles" and isinstance(self.cutoff_hz, str):
-            raise e("filter.cutoff_hz = 'residual' with filter.domain = 'angles': give the joint angles' cutoff in Hz")
+            raise e(
+                "filter.cutoff_hz = 'residual' with filter.domain = 'angles': give the joint angles' cutoff in Hz"
+            )
         if not isinstance(self.order, int) or self.order < 1:
             raise e(f"filter.order = {self.order!r}, expected a positive integer")
         if not self.rate_hz > 0:
@@ -218,7 +252,9 @@ class Config:
         if self.ik_method not in IK_METHODS:
             raise e(f"ik.method = {self.ik_method!r}, expected one of {', '.join(map(repr, IK_METHODS))}")
         if self.ik_method == "trajectory" and self.domain == "angles":
-            raise e("ik.method = 'trajectory' smooths the joint angles in the fit: filter.domain must be 'markers'")
+            raise e(
+                "ik.method = 'trajectory' smooths the joint angles in the fit: filter.domain must be 'markers'"
+            )
         if self.ik_smoothing not in (2, 3):
             raise e(f"ik.smoothing = {self.ik_smoothing!r}, expected 2 (acceleration) or 3 (jerk)")
         for k in ("calibration_frames", "calibration_iterations"):
@@ -232,8 +268,11 @@ class Config:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if f.metadata["section"] == "checks" and isinstance(v, (tuple, list)):
-                if len(v) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v) \
-                        or not 0 <= v[0] < v[1]:  # fmt: skip
+                if (
+                    len(v) != 2
+                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+                    or not 0 <= v[0] < v[1]
+                ):
                     raise e(f"checks.{_key(f)} = {list(v)!r}, expected [low, high] with 0 <= low < high")
                 object.__setattr__(self, f.name, (float(v[0]), float(v[1])))
         for k in ("hand_speed_max_m_s", "trunk_tilt_max_deg"):
@@ -261,29 +300,46 @@ class Config:
                 lines.append(f"# {_key(f)} = ...  # {f.metadata['doc']}")
                 continue
             text = (
-                f'"{v}"' if isinstance(v, str) else f"[{', '.join(repr(x) for x in v)}]" if isinstance(v, tuple)
+                f'"{v}"'
+                if isinstance(v, str)
+                else f"[{', '.join(repr(x) for x in v)}]"
+                if isinstance(v, tuple)
                 else repr(v)
-            )  # fmt: skip
+            )
             lines.append(f"{_key(f)} = {text}  # {f.metadata['doc']}")
         return "\n".join(lines) + "\n"
 
 
 def _types(f) -> tuple[type, ...]:
     return {
-        "str": (str,), "float | None": (float, int), "float": (float, int), "int": (int,),
-        "float | str": (float, int, str), "tuple[float, float, float] | str": (list, str),
-        "str | None": (str,), "tuple[float, float]": (list,),
-    }[f.type]  # fmt: skip
+        "str": (str,),
+        "float | None": (float, int),
+        "float": (float, int),
+        "int": (int,),
+        "float | str": (float, int, str),
+        "tuple[float, float, float] | str": (list, str),
+        "str | None": (str,),
+        "tuple[float, float]": (list,),
+    }[f.type]
 
 
 # What a wrong type in a configuration file is told (by field name, else by type).
-_EXPECTED = {"order": "a positive integer", "iterations": "a positive integer",
-             "calibration_iterations": "a positive integer", "calibration_frames": "an integer >= 4"}  # fmt: skip
+_EXPECTED = {
+    "order": "a positive integer",
+    "iterations": "a positive integer",
+    "calibration_iterations": "a positive integer",
+    "calibration_frames": "an integer >= 4",
+}
 _EXPECTED_TYPE = {
-    "str": "a string", "str | None": "a string", "float": "a number", "float | None": "a number",
-    "int": "an integer", "float | str": "a number or a string",
-    "tuple[float, float, float] | str": 'a list [first, last, step] or "auto"', "tuple[float, float]": "a list [low, high]",
-}  # fmt: skip
+    "str": "a string",
+    "str | None": "a string",
+    "float": "a number",
+    "float | None": "a number",
+    "int": "an integer",
+    "float | str": "a number or a string",
+    "tuple[float, float, float] | str": 'a list [first, last, step] or "auto"',
+    "tuple[float, float]": "a list [low, high]",
+}
 
 
 def _expected(f) -> str:
@@ -330,12 +386,16 @@ def load_config(path: str | os.PathLike | None = None, **overrides) -> Config:
         sections = {s for s, _ in fields}
         for section, table in data.items():
             if section not in sections or not isinstance(table, dict):
-                raise ValueError(f"{path}: unknown section [{section}]; sections: {', '.join(sorted(sections))}")
+                raise ValueError(
+                    f"{path}: unknown section [{section}]; sections: {', '.join(sorted(sections))}"
+                )
             for key, v in table.items():
                 f = fields.get((section, key))
                 if f is None:
                     keys = [k for s, k in fields if s == section]
-                    raise ValueError(f"{path}: unknown key {section}.{key}; [{section}] has {', '.join(keys)}")
+                    raise ValueError(
+                        f"{path}: unknown key {section}.{key}; [{section}] has {', '.join(keys)}"
+                    )
                 if isinstance(v, bool) or not isinstance(v, _types(f)):
                     raise ValueError(f"{path}: {section}.{key} = {v!r}: expected {_expected(f)}")
                 if f.name in PATH_KEYS and is_path(v) and not Path(v).is_absolute():

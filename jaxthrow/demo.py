@@ -135,8 +135,11 @@ def run(out: str | Path = "out/demo", stream: TextIO | None = None, config: Conf
     pitch = synthetic_pitch(model=lab_model())
     trial = sample_markers(pitch, RATE_HZ, NOISE_MM, skin_mm=SKIN_MM)
     trial = dataclasses.replace(trial, path=Path("synthetic_fastball"))
-    print("analysing (filter, resample to 2000 Hz, calibration, IK, dynamics, IAA, decomposition, re-simulation) ...",
-          file=stream, flush=True)  # fmt: skip
+    print(
+        "analysing (filter, resample to 2000 Hz, calibration, IK, dynamics, IAA, decomposition, re-simulation) ...",
+        file=stream,
+        flush=True,
+    )
     with tempfile.TemporaryDirectory() as tmp:  # the mapping is copied into `out` with the results
         if config.mapping == "driveline":
             config = config.replace(mapping=str(lab_mapping(Path(tmp) / "mapping.toml")))

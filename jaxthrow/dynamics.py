@@ -159,7 +159,10 @@ def common_structure(models) -> tuple | None:
         name, first = parts[0]
         if any(n != name or len(c) != len(first) for n, c in parts):
             return None
-        same = tuple(x + 0.0 if x is not None and all(c[i] == x for _, c in parts) else None for i, x in enumerate(first))
+        same = tuple(
+            x + 0.0 if x is not None and all(c[i] == x for _, c in parts) else None
+            for i, x in enumerate(first)
+        )
         merged.append((name, same))
     return tuple(merged)
 

@@ -100,13 +100,15 @@ def to_urdf(model: Model, name: str = "jaxthrow") -> str:
                 "    <inertial>",
                 f'      <origin xyz="{_f(c)}" rpy="0 0 0"/>',
                 f'      <mass value="{_f(m)}"/>',
-                f'      <inertia ixx="{_f(Ic[0, 0])}" ixy="{_f(Ic[0, 1])}" ixz="{_f(Ic[0, 2])}" '
-                f'iyy="{_f(Ic[1, 1])}" iyz="{_f(Ic[1, 2])}" izz="{_f(Ic[2, 2])}"/>',
+                (
+                    f'      <inertia ixx="{_f(Ic[0, 0])}" ixy="{_f(Ic[0, 1])}" ixz="{_f(Ic[0, 2])}" '
+                    f'iyy="{_f(Ic[1, 1])}" iyz="{_f(Ic[1, 2])}" izz="{_f(Ic[2, 2])}"/>'
+                ),
                 "    </inertial>",
             ]
         lines += [
             "  </link>",
-            f"  <joint name={quoteattr(model.dof_names[i])} type=\"{kind}\">",
+            f'  <joint name={quoteattr(model.dof_names[i])} type="{kind}">',
             f"    <parent link={quoteattr(parent)}/>",
             f"    <child link={quoteattr(link)}/>",
             f'    <origin xyz="{_f(P[i])}" rpy="{_f(_rpy(R[i]))}"/>',
@@ -118,7 +120,7 @@ def to_urdf(model: Model, name: str = "jaxthrow") -> str:
         pname = model.marker_names[k]
         lines += [
             f"  <link name={quoteattr(pname)}/>",
-            f"  <joint name={quoteattr(pname + '_fixed')} type=\"fixed\">",
+            f'  <joint name={quoteattr(pname + "_fixed")} type="fixed">',
             f"    <parent link={quoteattr(model.dof_names[b] + '_link')}/>",
             f"    <child link={quoteattr(pname)}/>",
             f'    <origin xyz="{_f(model.marker_offset[k])}" rpy="0 0 0"/>',
@@ -154,7 +156,7 @@ def to_mjcf(model: Model, name: str = "jaxthrow") -> str:
             m, c, Ic = 1e-12, np.zeros(3), 1e-12 * np.eye(3)
         kind = "slide" if model.joint_types[i] == PRISMATIC else "hinge"
         out.append(
-            f"{pad}<body name={quoteattr(model.dof_names[i] + '_link')} pos=\"{_f(P[i])}\" "
+            f'{pad}<body name={quoteattr(model.dof_names[i] + "_link")} pos="{_f(P[i])}" '
             f'quat="{_f(_quat(R[i]))}">'
         )
         out.append(
@@ -162,7 +164,7 @@ def to_mjcf(model: Model, name: str = "jaxthrow") -> str:
             f'{_f(Ic[1, 1])} {_f(Ic[2, 2])} {_f(Ic[0, 1])} {_f(Ic[0, 2])} {_f(Ic[1, 2])}"/>'
         )
         out.append(
-            f"{pad}  <joint name={quoteattr(model.dof_names[i])} type=\"{kind}\" "
+            f'{pad}  <joint name={quoteattr(model.dof_names[i])} type="{kind}" '
             f'pos="0 0 0" axis="{_f(A[i])}" limited="false"/>'
         )
         for k in sites[i]:

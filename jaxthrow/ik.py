@@ -261,7 +261,8 @@ def input_checks(markers, weights):
     (T, n_markers, 3)`` and ``weights`` (JAX or NumPy arrays): raised in its program (:mod:`jaxthrow._guards`),
     and by :func:`jaxthrow.pipeline.run_prepared` on each trial's NumPy inputs before its compiled call."""
     fn = "inverse_kinematics"
-    xp = np if isinstance(markers, np.ndarray) and isinstance(weights, np.ndarray) else jnp  # NumPy: no program
+    # NumPy: no program
+    xp = np if isinstance(markers, np.ndarray) and isinstance(weights, np.ndarray) else jnp
     return (
         (xp.isnan(markers).any(), f"{fn}: markers contain NaN (fill or drop gaps first)"),
         ((weights < 0).any() | xp.isnan(weights).any(), f"{fn}: weights must be finite and >= 0"),

@@ -169,7 +169,13 @@ def frame(model: Model, q, base: BaseMotion | None = None) -> Frame:
 
 
 def motion(
-    model: Model, fr: Frame, qd, qdd, base: BaseMotion | None, base_velocity: bool = True, base_accel: bool = True
+    model: Model,
+    fr: Frame,
+    qd,
+    qdd,
+    base: BaseMotion | None,
+    base_velocity: bool = True,
+    base_accel: bool = True,
 ):
     """World spatial velocities ``(w, v)`` and accelerations ``(dw, dv)`` of every body (nq, 3) each.
 

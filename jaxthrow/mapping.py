@@ -141,7 +141,7 @@ def _get(path: Path, table: dict, section: str, key: str, kind: type):
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if not isinstance(value, kind) or isinstance(value, bool):
-        raise ValueError(f"{path}: {section}.{key} is {value!r}, expected a {kind.__name__}")  # noqa: TRY004
+        raise ValueError(f"{path}: {section}.{key} is {value!r}, expected a {kind.__name__}")
     return value
 
 
@@ -171,7 +171,7 @@ def load_mapping(path_or_name: str | os.PathLike = "driveline") -> MarkerMapping
         raise ValueError(f"{path}: unknown section [{extra[0]}], expected meta, handedness, markers, lab")
     for section in ("meta", "handedness", "markers"):
         if not isinstance(doc.get(section), dict):
-            raise ValueError(f"{path}: missing section [{section}]")  # noqa: TRY004
+            raise ValueError(f"{path}: missing section [{section}]")
     meta, hand, markers = doc["meta"], doc["handedness"], doc["markers"]
     name, lab, units, target, up, frame = (
         _get(path, meta, "meta", k, str) for k in ("name", "lab", "units", "target", "up", "frame")
@@ -235,7 +235,7 @@ def _number(v) -> bool:
 def _lab(path: Path, table) -> tuple[LabMarker, ...]:
     """The ``[lab]`` section: ``NAME = { segment = "upper_arm", offset = [x, "auto", z], weight = w }``."""
     if not isinstance(table, dict):
-        raise ValueError(f"{path}: [lab] is {table!r}, expected a table of lab markers")  # noqa: TRY004
+        raise ValueError(f"{path}: [lab] is {table!r}, expected a table of lab markers")
     segments = {**SEGMENT_BODIES, **{d: d for d in HIRASHIMA_DOFS}}
     out = []
     for name, spec in table.items():
@@ -251,9 +251,11 @@ def _lab(path: Path, table) -> tuple[LabMarker, ...]:
                 f"{path}: {sec}.segment is {seg!r}, expected a segment ({', '.join(SEGMENT_BODIES)}) or a joint name"
             )
         offset = spec.get("offset", ["auto"] * 3)
-        if not (isinstance(offset, list) and len(offset) == 3 and all(_number(v) or v == "auto" for v in offset)):
+        if not (
+            isinstance(offset, list) and len(offset) == 3 and all(_number(v) or v == "auto" for v in offset)
+        ):
             raise ValueError(
-                f"{path}: {sec}.offset is {offset!r}, expected [x, y, z]: each a number (m) or \"auto\""
+                f'{path}: {sec}.offset is {offset!r}, expected [x, y, z]: each a number (m) or "auto"'
             )
         offset = tuple(None if v == "auto" else float(v) for v in offset)
         weight = _get(path, spec, sec, "weight", float) if "weight" in spec else 1.0

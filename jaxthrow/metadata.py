@@ -35,9 +35,13 @@ from typing import NamedTuple
 
 ROLES = ("file", "trial", "body_mass_kg", "height_m", "handedness", "release_time_s")
 OBP_COLUMNS = {
-    "file": "filename_new", "trial": "session_pitch", "body_mass_kg": "session_mass_kg",
-    "height_m": "session_height_m", "handedness": "handedness", "release_time_s": "release_time_s",
-}  # fmt: skip
+    "file": "filename_new",
+    "trial": "session_pitch",
+    "body_mass_kg": "session_mass_kg",
+    "height_m": "session_height_m",
+    "handedness": "handedness",
+    "release_time_s": "release_time_s",
+}
 _HANDS = {"right": "right", "r": "right", "left": "left", "l": "left"}
 
 
@@ -127,13 +131,21 @@ def _read(path: Path, mtime_ns: int, columns: tuple[tuple[str, str], ...], expli
             raise ValueError(
                 f"{path}: line {line}: {cols['handedness']} = {v['handedness']!r}, expected right or left (R, L)"
             )
-        subjects.append(Subject(
-            row, line, v["trial"] or None,
-            _number(path, line, cols["body_mass_kg"], v["body_mass_kg"], "kg") if v["body_mass_kg"] else None,
-            _number(path, line, cols["height_m"], v["height_m"], "m") if v["height_m"] else None,
-            _HANDS[hand] if hand else None,
-            _number(path, line, cols["release_time_s"], v["release_time_s"], "s", False) if v["release_time_s"] else None,
-        ))  # fmt: skip
+        subjects.append(
+            Subject(
+                row,
+                line,
+                v["trial"] or None,
+                _number(path, line, cols["body_mass_kg"], v["body_mass_kg"], "kg")
+                if v["body_mass_kg"]
+                else None,
+                _number(path, line, cols["height_m"], v["height_m"], "m") if v["height_m"] else None,
+                _HANDS[hand] if hand else None,
+                _number(path, line, cols["release_time_s"], v["release_time_s"], "s", False)
+                if v["release_time_s"]
+                else None,
+            )
+        )
     return Table(path, cols, tuple(subjects))
 
 

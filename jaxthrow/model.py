@@ -15,8 +15,9 @@ the axis is in body ``i``'s coordinates. This is the URDF convention (``<origin>
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field as dc_field
-from typing import Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass
+from dataclasses import field as dc_field
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -102,7 +103,7 @@ class Model(eqx.Module):
     def marker_index(self, name: str) -> int:
         return _index(self.marker_names, name, "marker")
 
-    def with_markers(self, points: Sequence[Point]) -> "Model":
+    def with_markers(self, points: Sequence[Point]) -> Model:
         """This model with ``points`` appended to its markers (e.g. a lab's markers on their segments).
 
         ``ValueError`` naming the point for a name the model already has or an unknown body (a joint name).
@@ -145,7 +146,7 @@ class Model(eqx.Module):
         segments: Sequence[Segment] = (),
         points: Sequence[Point] = (),
         gravity: Sequence[float] = (0.0, 0.0, -STANDARD_GRAVITY),
-    ) -> "Model":
+    ) -> Model:
         """Validate and assemble a model. Joints must be listed parents first.
 
         Raises ``ValueError`` naming the offending joint, segment or point for: a duplicate name, an
@@ -171,9 +172,7 @@ class Model(eqx.Module):
                     f"first; known so far: {known})"
                 )
             if j.type not in (REVOLUTE, PRISMATIC):
-                raise ValueError(
-                    f"joint {j.name!r}: type {j.type!r}, expected {REVOLUTE!r} or {PRISMATIC!r}"
-                )
+                raise ValueError(f"joint {j.name!r}: type {j.type!r}, expected {REVOLUTE!r} or {PRISMATIC!r}")
             a = _vector(j.axis, (3,), f"joint {j.name!r} axis")
             na = np.linalg.norm(a)
             if na == 0.0:
@@ -216,7 +215,7 @@ class Model(eqx.Module):
             pt_body.append(names[p.body])
             offs.append(_vector(p.offset, (3,), f"point {p.name!r} offset"))
 
-        f = lambda xs, shape: jnp.asarray(np.array(xs, dtype=np.float64).reshape(shape))  # noqa: E731
+        f = lambda xs, shape: jnp.asarray(np.array(xs, dtype=np.float64).reshape(shape))
         return cls(
             joint_position=f(pos, (-1, 3)),
             joint_rotation=f(rot, (-1, 3, 3)),
@@ -261,6 +260,4 @@ def _check_inertia(Ic, what):
         raise ValueError(f"{what}: inertia is not positive semi-definite (eigenvalues {ev})")
     a, b, c = ev
     if a + b < c - tol:
-        raise ValueError(
-            f"{what}: principal moments {ev} violate the triangle inequality (I1 + I2 >= I3)"
-        )
+        raise ValueError(f"{what}: principal moments {ev} violate the triangle inequality (I1 + I2 >= I3)")

@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._liu_gao import LIU_GAO_DOFS, liu_gao, liu_gao_from_hirashima  # noqa: F401  (re-exported: the 7-DOF arm)
 from .bsip import Table, limb_segment, load_table
 from .model import PRISMATIC, REVOLUTE, Joint, Model, Point, Segment
 
@@ -55,6 +56,7 @@ HIRASHIMA_MARKERS = ("T-LOW", "T-UP", "SHO", "ELB", "WR-R", "WR-U", "MP")
 # The body (joint name) that carries each segment of the 13-DOF model: where a lab marker on that segment sits.
 SEGMENT_BODIES = {"trunk": "trunk_LR", "upper_arm": "shoulder_IE", "forearm": "elbow_PS", "hand": "wrist_UR"}
 BALL_MASS = 0.145
+
 
 def rot_x(a):
     """The rotation ``(3, 3)`` by ``a`` rad about X (``a`` may be traced)."""
@@ -87,7 +89,8 @@ def hirashima2008(
     by Hirashima et al., a transcription with gaps; a CSV path; or a :class:`jaxthrow.bsip.Table`) for
     ``sex``, scaled by :func:`jaxthrow.bsip.scale_segment` to ``body_mass`` (kg) and the lengths, with the
     endpoint definitions the markers measure (SJC->EJC, EJC->WJC, WJC->MET3, trunk SUPR->MIDH scaled to ``h``
-    with its CoM measured from T-LOW up the trunk; see :data:`jaxthrow.bsip.SEGMENT_ENDPOINTS`). The ball (``ball_mass`` kg, ``None``
+    with its CoM measured from T-LOW up the trunk; see :data:`jaxthrow.bsip.SEGMENT_ENDPOINTS`). The ball
+    (``ball_mass`` kg, ``None``
     after release) is a point mass at ``ball_offset`` in the hand frame, a segment of its own on the hand's
     body.
     ``shoulder_position`` (3,): the shoulder joint centre in the trunk frame (m), in place of
@@ -98,8 +101,12 @@ def hirashima2008(
     the ``elbow_PS`` joint is placed at ``Rx(-carrying_angle)`` in the flexed upper arm.
     Defaults: a typical adult pitcher (1.88 m, 88 kg), male, de Leva.
     """
-    lengths = {"trunk_length": trunk_length, "upper_arm_length": upper_arm_length,
-               "forearm_length": forearm_length, "hand_length": hand_length}  # fmt: skip
+    lengths = {
+        "trunk_length": trunk_length,
+        "upper_arm_length": upper_arm_length,
+        "forearm_length": forearm_length,
+        "hand_length": hand_length,
+    }
     for arg, v in lengths.items():
         if not v > 0:
             raise ValueError(f"hirashima2008: {arg} = {v}, expected a positive length in m")
@@ -237,9 +244,10 @@ def sample_state(model: Model):
     """A mid-throw state of the 13-DOF model (arm cocked, fast internal rotation): ``q, qd, qdd``."""
     d = np.deg2rad
     q = np.array([0.4, 1.0, 0.0, d(20), d(-10), d(30), d(-10), d(5), d(-120), d(80), d(30), d(-20), d(5)])
-    qd = np.array([1.5, 0.0, -0.3, d(300), d(-200), d(900), d(500), d(100), d(3000), d(-2000), d(800), d(900), d(200)])
-    qdd = np.array([-5, 1, 2, d(-2000), d(1000), d(-5000), d(2e4), d(-1e4), d(6e4), d(-5e4), d(1e4), d(3e4), d(5e3)])
+    qd = np.array(
+        [1.5, 0.0, -0.3, d(300), d(-200), d(900), d(500), d(100), d(3000), d(-2000), d(800), d(900), d(200)]
+    )
+    qdd = np.array(
+        [-5, 1, 2, d(-2000), d(1000), d(-5000), d(2e4), d(-1e4), d(6e4), d(-5e4), d(1e4), d(3e4), d(5e3)]
+    )
     return q, qd, qdd
-
-
-from ._liu_gao import LIU_GAO_DOFS, liu_gao, liu_gao_from_hirashima  # noqa: F401  (the 7-DOF arm)

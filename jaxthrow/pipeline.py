@@ -158,7 +158,9 @@ def _kept(name: str, fn, args: tuple, key=()) -> tuple[tuple, _guards.Flags]:
 
     out, (n, messages) = _cache.exported(name, flat, leaves, (key, str(tree)))(*leaves)
     k = len(messages)
-    return tuple(out[:n]), _guards.Flags(tuple(out[n : n + k]), tuple(out[n + k :]), tuple(map(tuple, messages)))
+    return tuple(out[:n]), _guards.Flags(
+        tuple(out[n : n + k]), tuple(out[n + k :]), tuple(map(tuple, messages))
+    )
 
 
 @functools.partial(jax.jit, static_argnames="fs")
@@ -208,7 +210,9 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
             f"frequency {fs / 2:g} Hz of this {fs:g} Hz trial"
         )
     if config.cutoff_hz != "residual" and not config.cutoff_hz < fs / 2:
-        raise ValueError(f"{where}: filter.cutoff_hz = {config.cutoff_hz} Hz, not below Nyquist {fs / 2:g} Hz")
+        raise ValueError(
+            f"{where}: filter.cutoff_hz = {config.cutoff_hz} Hz, not below Nyquist {fs / 2:g} Hz"
+        )
     cutoff = None if config.cutoff_hz == "residual" else float(config.cutoff_hz)
     Xf, fc = _filter(X, cutoff, fs, grid, config.order, where)
     Xf, fc = np.asarray(Xf), np.asarray(fc)
@@ -220,7 +224,9 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
         release = float(trial.metadata["release_time_s"])
     else:
         if config.marker not in HIRASHIMA_MARKERS:
-            raise ValueError(f"release.marker = {config.marker!r}, expected one of {', '.join(HIRASHIMA_MARKERS)}")
+            raise ValueError(
+                f"release.marker = {config.marker!r}, expected one of {', '.join(HIRASHIMA_MARKERS)}"
+            )
         fine = np.arange(0.0, t[-1], 1.0 / config.rate_hz)
         _, v = _resample(t, Xf[:, names.index(config.marker)], fine, where)
         k = int(np.argmax(np.linalg.norm(np.asarray(v), axis=1)))
@@ -229,7 +235,9 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     pad = margin_frames(config)
     padded = release + grid_times(config, pad)
     if padded[0] < t[0] or padded[-1] > t[-1]:
-        extra = f" and {1e3 * TRAJECTORY_MARGIN_S:.0f} ms either side for ik.method = 'trajectory'" if pad else ""
+        extra = (
+            f" and {1e3 * TRAJECTORY_MARGIN_S:.0f} ms either side for ik.method = 'trajectory'" if pad else ""
+        )
         raise ValueError(
             f"{where}: the analysis window {1e3 * config.start_s:+.0f} .. {1e3 * config.end_s:+.0f} ms around "
             f"release at {release:.3f} s{extra} needs {padded[0]:.3f} .. {padded[-1]:.3f} s; the trial spans "
@@ -252,7 +260,8 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
         q0, weights = q0[0], np.ones(7)
     if config.domain == "angles":  # the IK fits the unfiltered markers; _core filters q
         Xw, fc = np.asarray(_resample(t, X, grid, where)[0]), np.full(len(names), np.nan)
-    elif pad:  # the IK fits the unfiltered markers, smoothed at the cutoffs fc, and the margins beyond the window
+    elif pad:
+        # the IK fits the unfiltered markers, smoothed at the cutoffs fc, and the margins beyond the window
         Xw = np.asarray(_resample(t, X, padded, where)[0])
         q0 = np.pad(q0, ((pad, pad), (0, 0)) if q0.ndim == 2 else ((0, 0),), mode="edge")
     driveline = None
@@ -261,8 +270,21 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
         metrics, flags = _kept("driveline", lambda m, r: _driveline(m, fs, r), (markers, release), fs)
         flags.raise_any(where)
         driveline = isb.DrivelineMetrics(*(float(x) for x in metrics))
-    return Prepared(trial, Xw, model, fc, release + first / fs, vm.handedness, float(mass), q0, weights, cal,
-                    driveline, filled, pad)  # fmt: skip
+    return Prepared(
+        trial,
+        Xw,
+        model,
+        fc,
+        release + first / fs,
+        vm.handedness,
+        float(mass),
+        q0,
+        weights,
+        cal,
+        driveline,
+        filled,
+        pad,
+    )
 
 
 def fill_and_place_gaps(trial: Trial, mp: MarkerMapping, hand: str | None, config: Config):
@@ -297,9 +319,13 @@ def fill_and_place_gaps(trial: Trial, mp: MarkerMapping, hand: str | None, confi
         release = float(trial.metadata["release_time_s"])
     else:
         x = map_markers(bridged, hand, mapping=mp).markers.get(config.marker, bridged.markers[:, 0])
-        release = float(np.argmax(np.linalg.norm(np.gradient(x, axis=0), axis=1))) / trial.rate + config.offset_s
+        release = (
+            float(np.argmax(np.linalg.norm(np.gradient(x, axis=0), axis=1))) / trial.rate + config.offset_s
+        )
     m = margin_frames(config) / config.rate_hz
-    trial, first = gaps.place_gaps(trial, left, (release + config.start_s - m, release + config.end_s + m), max_frames)
+    trial, first = gaps.place_gaps(
+        trial, left, (release + config.start_s - m, release + config.end_s + m), max_frames
+    )
     return trial, hand, filled, first
 
 
@@ -333,9 +359,11 @@ def calibrate_subject(
     weights = np.array([0.0] * 7 + [m.weight for m in lab])
     idx = np.unique(np.linspace(0, len(t) - 1, config.calibration_frames).round().astype(int))
     prior = calibration.Prior(
-        1e-3 * config.marker_sd_mm, 1e-3 * config.length_sd_mm, np.deg2rad(config.angle_sd_deg),
+        1e-3 * config.marker_sd_mm,
+        1e-3 * config.length_sd_mm,
+        np.deg2rad(config.angle_sd_deg),
         sd,
-    )  # fmt: skip
+    )
     n = config.calibration_iterations
 
     def fit(*args):  # the calibration's leaves, its program kept (_kept); no run-time checks
@@ -473,9 +501,23 @@ def _trajectory_ik(model: Model, X, W, q, fc, rate: float, order: int):
     return fit, residual
 
 
-def _core(model: Model, X, q0, W, fc, t0: float, rate: float, integral_start: float, resim_start: float,
-          iterations: int, q_cutoff: float, order: int, method: str, smoothing: int,
-          margin: int) -> Analysis:  # fmt: skip
+def _core(
+    model: Model,
+    X,
+    q0,
+    W,
+    fc,
+    t0: float,
+    rate: float,
+    integral_start: float,
+    resim_start: float,
+    iterations: int,
+    q_cutoff: float,
+    order: int,
+    method: str,
+    smoothing: int,
+    margin: int,
+) -> Analysis:
     """Stages 6-8 on the grid ``t0 + k / rate`` (s from release) of the markers ``X (T + 2 margin, nm, 3)``
     weighted ``W (nm,)`` from ``q0`` (:class:`Prepared`); ``q_cutoff`` (Hz): the low-pass of the joint
     coordinates after IK (0: none, the markers were filtered); ``method``: ``ik.method``, with ``"trajectory"``
@@ -515,9 +557,23 @@ def _core(model: Model, X, q0, W, fc, t0: float, rate: float, integral_start: fl
     sim = resimulate(model, ts, tau_s, qs[0], qds[0], t_start=resim_start, t_end=0.0, dt=RESIM_DT)
     error = marker_errors_mm(model, sim.q[-1], q[zero])
     return Analysis(
-        t, q, qd, qdd, residual, converged, iters, tau, ia, vc, ca, *out[4:],
-        contribution, stop, component_contribution, error,
-    )  # fmt: skip
+        t,
+        q,
+        qd,
+        qdd,
+        residual,
+        converged,
+        iters,
+        tau,
+        ia,
+        vc,
+        ca,
+        *out[4:],
+        contribution,
+        stop,
+        component_contribution,
+        error,
+    )
 
 
 def _assuming(model: Model, X, q0, W, fc, *args):
@@ -555,12 +611,28 @@ def _run_batch(args: tuple, static: tuple, known) -> tuple[Analysis, _guards.Fla
 def _statics(config: Config) -> tuple:
     """:func:`_core`'s arguments after ``fc`` for ``config`` (static: they change the compiled program)."""
     q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
-    return (float(grid_times(config)[0]), config.rate_hz, config.integral_start_s, config.resimulation_start_s,
-            config.iterations, q_cutoff, config.order, config.ik_method, config.ik_smoothing, margin_frames(config))  # fmt: skip
+    return (
+        float(grid_times(config)[0]),
+        config.rate_hz,
+        config.integral_start_s,
+        config.resimulation_start_s,
+        config.iterations,
+        q_cutoff,
+        config.order,
+        config.ik_method,
+        config.ik_smoothing,
+        margin_frames(config),
+    )
 
 
-def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk: int = 8,
-                 progress: Callable[[int], None] | None = None, *, pad: bool = False) -> list[Analysis]:  # fmt: skip
+def run_prepared(
+    prepared: Sequence[Prepared],
+    config: Config = Config(),
+    chunk: int = 8,
+    progress: Callable[[int], None] | None = None,
+    *,
+    pad: bool = False,
+) -> list[Analysis]:
     """Stages 6-8 of prepared trials, ``chunk`` at a time (vmapped; the last chunk is padded by repeating
     its first trial, so every call has the same shape and compiles once). ``progress(n)`` after each chunk.
 
@@ -577,11 +649,17 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
     for i in range(0, len(prepared), chunk):
         part = list(prepared[i : i + chunk])
         n = len(part)
-        for p in part:  # the inputs' checks at the boundary, trial by trial (the program's flags name the chunk)
+        # the inputs' checks at the boundary, trial by trial (the program's flags name the chunk)
+        for p in part:
             _guards.raise_checks(input_checks(p.markers, p.weights), str(p.trial.path))
         part = part + [part[0]] * (chunk - n)
-        args = (_stack([p.model for p in part]), np.stack([p.markers for p in part]), np.stack([p.q0 for p in part]),
-                np.stack([p.weights for p in part]), np.stack([p.cutoff_hz for p in part]))  # fmt: skip
+        args = (
+            _stack([p.model for p in part]),
+            np.stack([p.markers for p in part]),
+            np.stack([p.q0 for p in part]),
+            np.stack([p.weights for p in part]),
+            np.stack([p.cutoff_hz for p in part]),
+        )
         a, flags = _run_batch(jax.tree.map(jnp.asarray, args), static, known)
         flags.raise_any(", ".join(dict.fromkeys(str(p.trial.path) for p in part)))
         a = jax.tree.map(np.asarray, a)
@@ -591,8 +669,11 @@ def run_prepared(prepared: Sequence[Prepared], config: Config = Config(), chunk:
     return out
 
 
-def prepare_many(trials: Sequence[Trial], config: Config = Config(),
-                 progress: Callable[[str, int, int], None] | None = None) -> tuple[list[Prepared], dict[str, str]]:  # fmt: skip
+def prepare_many(
+    trials: Sequence[Trial],
+    config: Config = Config(),
+    progress: Callable[[str, int, int], None] | None = None,
+) -> tuple[list[Prepared], dict[str, str]]:
     """Stages 1-5 and the plausibility checks of each trial: ``(prepared, failures)``, the trials that passed and
     ``{file: why}`` of those that did not (a ``ValueError``: a missing marker, a trial too short, ...)."""
     prepared, failures = [], {}
@@ -606,7 +687,9 @@ def prepare_many(trials: Sequence[Trial], config: Config = Config(),
     return prepared, failures
 
 
-def trial_datasets(prepared: Sequence[Prepared], analyses: Sequence[Analysis], config: Config = Config()) -> list:
+def trial_datasets(
+    prepared: Sequence[Prepared], analyses: Sequence[Analysis], config: Config = Config()
+) -> list:
     """The trials' :class:`xarray.Dataset` s (:func:`jaxthrow.results.trial_dataset`), named by
     :func:`jaxthrow.results.trial_name`, a repeated name numbered (``name_2``, ...) in this order."""
     seen: dict[str, int] = {}
@@ -618,8 +701,15 @@ def trial_datasets(prepared: Sequence[Prepared], analyses: Sequence[Analysis], c
     return out
 
 
-def analyze_many(trials: Sequence[Trial], config: Config = Config(), chunk: int = 8,
-                 progress: Callable[[str, int, int], None] | None = None, *, client=None, **run) -> Results:  # fmt: skip
+def analyze_many(
+    trials: Sequence[Trial],
+    config: Config = Config(),
+    chunk: int = 8,
+    progress: Callable[[str, int, int], None] | None = None,
+    *,
+    client=None,
+    **run,
+) -> Results:
     """Analyse many trials (see :func:`analyze`): stages 1-5 per trial, 6-8 vmapped ``chunk`` trials at a time.
 
     A trial that fails stages 1-5 (``ValueError``: a missing marker, a trial too short, ...) goes into

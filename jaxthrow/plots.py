@@ -70,7 +70,7 @@ MOMENT_AXES = {
     "shoulder": {"x": "adduction +", "y": "internal rotation +", "z": "horizontal flexion +"},
     "elbow": {"x": "supination + (at 90° flexion)", "y": "varus + (at 90° flexion)", "z": "flexion +"},
     "wrist": {"x": "ulnar deviation +", "y": "pronation +", "z": "flexion +"},
-}  # fmt: skip
+}
 
 
 def sign_label(dof: str) -> str:
@@ -288,7 +288,8 @@ def fig_dof(ds: xr.Dataset, dof: str, n_major: int = 4) -> Figure:
     ax_v.plot(t, fv * velocity, **_MEASURED)
     ax_v.set_title(f"(a) {kind}velocity", loc="left")
     sign = sign_label(dof)
-    sign = sign.replace(", ", ",\n") if len(sign) > 24 else sign  # long ones on two lines: no overlap in the column
+    # long ones on two lines: no overlap in the column
+    sign = sign.replace(", ", ",\n") if len(sign) > 24 else sign
     ax_v.set_ylabel(f"velocity ({prefix_v}{u_v})\n{sign}")
     _decorate_time(ax_v, ds)
     _mark_release(ax_v)
@@ -455,7 +456,8 @@ def fig_residuals(ds: xr.Dataset) -> Figure:
         warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(values, axis=0)
         peak = np.nanmax(values, axis=0)
-    colors = mpl.colormaps["tab10" if len(markers) <= 10 else "tab20"](np.arange(len(markers)) % 20)  # no repeats
+    # no repeats
+    colors = mpl.colormaps["tab10" if len(markers) <= 10 else "tab20"](np.arange(len(markers)) % 20)
     fig = Figure(figsize=(10, 3.6), layout="constrained")
     ax_m, ax_t = fig.subplots(1, 2, width_ratios=(1, 2.2))
     x = np.arange(len(markers))

@@ -50,40 +50,69 @@ def findings(ds: xr.Dataset) -> list[Finding]:
     """The paper's findings (Hirashima et al. 2008, Sections 3-4) checked on one trial's results."""
     out = []
     sources = list(ds.source.values)
-    for dof, what in (("trunk_FB", "trunk forward motion"), ("trunk_LR", "trunk leftward rotation"),
-                      ("shoulder_IE", "shoulder internal rotation")):  # fmt: skip
+    for dof, what in (
+        ("trunk_FB", "trunk forward motion"),
+        ("trunk_LR", "trunk leftward rotation"),
+        ("shoulder_IE", "shoulder internal rotation"),
+    ):
         c = ds.contribution.sel(dof=dof).values
         top = sources[int(np.argmax(c))]
-        out.append(Finding(f"{what} is accelerated mainly by its own torque", top == dof,
-                           f"largest positive contributions: {_fmt_sources(ds, dof)}"))  # fmt: skip
+        out.append(
+            Finding(
+                f"{what} is accelerated mainly by its own torque",
+                top == dof,
+                f"largest positive contributions: {_fmt_sources(ds, dof)}",
+            )
+        )
     c = ds.contribution.sel(dof="elbow_EF").values  # extension is negative elbow_EF
-    out.append(Finding("elbow extension is accelerated mainly by the velocity-dependent torque V",
-                       sources[int(np.argmin(c))] == "V",
-                       f"largest extension contributions: {_fmt_sources(ds, 'elbow_EF', sign=-1.0)}"))  # fmt: skip
+    out.append(
+        Finding(
+            "elbow extension is accelerated mainly by the velocity-dependent torque V",
+            sources[int(np.argmin(c))] == "V",
+            f"largest extension contributions: {_fmt_sources(ds, 'elbow_EF', sign=-1.0)}",
+        )
+    )
     c = ds.contribution.sel(dof="wrist_FE").values
-    out.append(Finding("wrist flexion is accelerated mainly by the velocity-dependent torque V",
-                       sources[int(np.argmax(c))] == "V",
-                       f"largest flexion contributions: {_fmt_sources(ds, 'wrist_FE')}"))  # fmt: skip
+    out.append(
+        Finding(
+            "wrist flexion is accelerated mainly by the velocity-dependent torque V",
+            sources[int(np.argmax(c))] == "V",
+            f"largest flexion contributions: {_fmt_sources(ds, 'wrist_FE')}",
+        )
+    )
     names = list(ds.component.values)
     start = float(ds.attrs.get("integral_start_s", -0.2))
-    early, late = _component_window(ds, "elbow_EF", start, -0.05), _component_window(ds, "elbow_EF", -0.05, 0.0)
+    early, late = (
+        _component_window(ds, "elbow_EF", start, -0.05),
+        _component_window(ds, "elbow_EF", -0.05, 0.0),
+    )
     e2 = [names[i] for i in np.argsort(early)[:2]]
     l1 = names[int(np.argmin(late))]
-    out.append(Finding("B0 and B1 drive early elbow extension (to -50 ms), Bg2 later (-50 to 0 ms)",
-                       set(e2) == {"B0", "B1"} and l1 == "Bg2",
-                       f"extension by components, {1e3 * start:.0f} to -50 ms: "
-                       + ", ".join(f"{names[i]} {early[i]:+.0f}" for i in np.argsort(early)[:3])
-                       + "; -50 to 0 ms: " + ", ".join(f"{names[i]} {late[i]:+.0f}" for i in np.argsort(late)[:3])
-                       + " deg/s"))  # fmt: skip
+    out.append(
+        Finding(
+            "B0 and B1 drive early elbow extension (to -50 ms), Bg2 later (-50 to 0 ms)",
+            set(e2) == {"B0", "B1"} and l1 == "Bg2",
+            f"extension by components, {1e3 * start:.0f} to -50 ms: "
+            + ", ".join(f"{names[i]} {early[i]:+.0f}" for i in np.argsort(early)[:3])
+            + "; -50 to 0 ms: "
+            + ", ".join(f"{names[i]} {late[i]:+.0f}" for i in np.argsort(late)[:3])
+            + " deg/s",
+        )
+    )
     t, tau = ds.time.values, ds.tau.sel(dof="elbow_EF").values
     before = (t >= start) & (t <= 0.0)
     ext = before & (tau < 0)
     last_ext = t[ext].max() if ext.any() else np.nan
     final = (t >= -0.010) & (t <= 0.0)
     holds = bool(ext.any() and np.all(tau[final] > 0))
-    out.append(Finding("the elbow torque reverses from extension to flexion before release", holds,
-                       f"last extension torque at {1e3 * last_ext:.1f} ms; elbow_EF torque over the last 10 ms "
-                       f"{tau[final].min():+.1f} to {tau[final].max():+.1f} N m (flexion positive)"))  # fmt: skip
+    out.append(
+        Finding(
+            "the elbow torque reverses from extension to flexion before release",
+            holds,
+            f"last extension torque at {1e3 * last_ext:.1f} ms; elbow_EF torque over the last 10 ms "
+            f"{tau[final].min():+.1f} to {tau[final].max():+.1f} N m (flexion positive)",
+        )
+    )
     return out
 
 
@@ -109,13 +138,22 @@ def _contribution_rows(ds: xr.Dataset) -> list[list[str]]:
         linear = plots.is_translation(d, ds)
         unit, fmt = ("m/s", "+.3g") if linear else ("deg/s", "+.0f")
         pos, neg = plots.SIGNS[d]
-        rows.append([d, f"+ {pos}, − {neg}", ", ".join(f"{plots.source_label(k, ds)} {v:{fmt}}" for k, v in top),
-                     f"{net:{fmt}} {unit}", f"{change:{fmt}} {unit}"])  # fmt: skip
+        rows.append(
+            [
+                d,
+                f"+ {pos}, − {neg}",
+                ", ".join(f"{plots.source_label(k, ds)} {v:{fmt}}" for k, v in top),
+                f"{net:{fmt}} {unit}",
+                f"{change:{fmt}} {unit}",
+            ]
+        )
     return rows
 
 
 def _table(rows: list[list[str]], header: list[str]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + [
+        "| " + " | ".join(r) + " |" for r in rows
+    ]
 
 
 def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str]:
@@ -127,36 +165,72 @@ def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str
     if notes:
         lines += ["Read as:", ""] + [f"- {n}" for n in notes] + [""]
     lines += [
-        f"Source `{ds.attrs['source_file']}`, {ds.attrs['handedness']}-handed"
-        f"{' (mirrored)' if ds.attrs['handedness'] == 'left' else ''}, body mass {ds.attrs['body_mass_kg']:.1f} kg; "
-        f"release at {ds.attrs['release_time_s']:.4f} s in the file.",
+        (
+            f"Source `{ds.attrs['source_file']}`, {ds.attrs['handedness']}-handed"
+            f"{' (mirrored)' if ds.attrs['handedness'] == 'left' else ''}, "
+            f"body mass {ds.attrs['body_mass_kg']:.1f} kg; "
+            f"release at {ds.attrs['release_time_s']:.4f} s in the file."
+        ),
         "",
-        f"Filter: {ds.attrs.get('filter', 'markers')}. IK fits the {ds.attrs.get('ik_markers', 'virtual')} "
-        "markers (weight 0: measured but not fitted). Marker fit (mm; offsets in the body frame at q = 0, m):",
+        (
+            f"Filter: {ds.attrs.get('filter', 'markers')}. IK fits the {ds.attrs.get('ik_markers', 'virtual')} "
+            "markers (weight 0: measured but not fitted). Marker fit (mm; offsets in the body frame at q = 0, m):"
+        ),
         "",
     ]
     w, off = ds.marker_weight.values, ds.marker_offset.values
     lines += _table(
-        [[str(m), "-" if np.isnan(ds.cutoff_hz.values[k]) else f"{ds.cutoff_hz.values[k]:.1f}", f"{w[k]:g}",
-          f"{np.sqrt(np.mean(r[:, k] ** 2)):.1f}", f"{r[:, k].max():.1f}",
-          f"{ds.resimulation_error_mm.values[k]:.2g}", " ".join(f"{v:+.3f}" for v in off[k])]
-         for k, m in enumerate(ds.marker.values)],
-        ["marker", "cutoff Hz", "weight", "residual RMS", "residual max", "re-simulation at release", "offset"],
-    )  # fmt: skip
+        [
+            [
+                str(m),
+                "-" if np.isnan(ds.cutoff_hz.values[k]) else f"{ds.cutoff_hz.values[k]:.1f}",
+                f"{w[k]:g}",
+                f"{np.sqrt(np.mean(r[:, k] ** 2)):.1f}",
+                f"{r[:, k].max():.1f}",
+                f"{ds.resimulation_error_mm.values[k]:.2g}",
+                " ".join(f"{v:+.3f}" for v in off[k]),
+            ]
+            for k, m in enumerate(ds.marker.values)
+        ],
+        [
+            "marker",
+            "cutoff Hz",
+            "weight",
+            "residual RMS",
+            "residual max",
+            "re-simulation at release",
+            "offset",
+        ],
+    )
     lines += ["", _subject(ds)]
     dl = ds.driveline_metrics.values
     if np.isfinite(dl).all():
-        lines += ["", f"Driveline's conventions from the lab markers (20 Hz, ISB Y-X-Y; `jaxthrow.isb`): shoulder IR "
-                  f"velocity {dl[0]:.0f} deg/s, elbow extension velocity {dl[1]:.0f} deg/s, max ER {dl[2]:.1f} deg."]
+        lines += [
+            "",
+            (
+                f"Driveline's conventions from the lab markers (20 Hz, ISB Y-X-Y; `jaxthrow.isb`): shoulder IR "
+                f"velocity {dl[0]:.0f} deg/s, elbow extension velocity {dl[1]:.0f} deg/s, max ER {dl[2]:.1f} deg."
+            ),
+        ]
     start = 1e3 * float(ds.attrs.get("integral_start_s", -0.2))
-    lines += ["", f"Integrated contributions to each DOF's velocity, from {start:.0f} ms to release (trunk: to its "
-              "peak speed), the four largest by magnitude; the sign is the DOF's (its column says which way is "
-              "+). The net, over all 15 sources (13 generalized forces, V, g), equals the change in velocity over "
-              "the window:", ""]
-    lines += _table(_contribution_rows(ds), ["DOF", "sign", "largest contributions", "net", "velocity change"])
+    lines += [
+        "",
+        (
+            f"Integrated contributions to each DOF's velocity, from {start:.0f} ms to release (trunk: to its "
+            "peak speed), the four largest by magnitude; the sign is the DOF's (its column says which way is "
+            "+). The net, over all 15 sources (13 generalized forces, V, g), equals the change in velocity over "
+            "the window:"
+        ),
+        "",
+    ]
+    lines += _table(
+        _contribution_rows(ds), ["DOF", "sign", "largest contributions", "net", "velocity change"]
+    )
     lines += ["", "The paper's findings on this trial:", ""]
-    lines += _table([[f.claim, "yes" if f.holds else "**no**", f.evidence] for f in findings(ds)],
-                    ["finding", "holds", "numbers"])  # fmt: skip
+    lines += _table(
+        [[f.claim, "yes" if f.holds else "**no**", f.evidence] for f in findings(ds)],
+        ["finding", "holds", "numbers"],
+    )
     lines += [""] + [f"![{p.stem}]({p.relative_to(folder).as_posix()})" for p in figures] + [""]
     return lines
 
@@ -164,8 +238,11 @@ def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str
 def _subject(ds: xr.Dataset) -> str:
     """One line on the subject's model: calibrated (lab markers) or from the virtual markers."""
     s, fa, pa = ds.shoulder_position.values, ds.flexion_axis.values, ds.pronation_axis.values
-    how = (f"calibrated in {ds.attrs['calibration_iterations']} steps" if ds.attrs.get("ik_markers") == "lab"
-           else "from the virtual markers")  # fmt: skip
+    how = (
+        f"calibrated in {ds.attrs['calibration_iterations']} steps"
+        if ds.attrs.get("ik_markers") == "lab"
+        else "from the virtual markers"
+    )
     return (
         f"Subject model ({how}): shoulder centre ({', '.join(f'{1e3 * v:.0f}' for v in s)}) mm in the trunk frame, "
         f"upper arm {1e3 * float(ds.upper_arm_length):.0f} mm, forearm {1e3 * float(ds.forearm_length):.0f} mm, "
@@ -176,20 +253,31 @@ def _subject(ds: xr.Dataset) -> str:
 
 
 SUMMARY_SHOWN = {
-    "trial": "trial", "release_hand_speed_m_s": "hand speed at release m/s",
+    "trial": "trial",
+    "release_hand_speed_m_s": "hand speed at release m/s",
     "shoulder_ir_velocity_peak_deg_s": "shoulder IR velocity peak deg/s",
-    "elbow_extension_velocity_peak_deg_s": "elbow ext. velocity peak deg/s", "shoulder_er_max_deg": "max ER deg",
-    "elbow_varus_moment_peak_Nm": "elbow varus peak N m", "shoulder_ir_moment_peak_Nm": "shoulder IR moment peak N m",
-    "marker_residual_mean_mm": "residual mean mm", "resimulation_error_max_mm": "re-sim. error max mm",
-}  # fmt: skip
+    "elbow_extension_velocity_peak_deg_s": "elbow ext. velocity peak deg/s",
+    "shoulder_er_max_deg": "max ER deg",
+    "elbow_varus_moment_peak_Nm": "elbow varus peak N m",
+    "shoulder_ir_moment_peak_Nm": "shoulder IR moment peak N m",
+    "marker_residual_mean_mm": "residual mean mm",
+    "resimulation_error_max_mm": "re-sim. error max mm",
+}
 
 
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "trial"
 
 
-def write(results: Results, folder: str | os.PathLike, figures: bool = True, extra: list[str] = (),
-          title: str | None = None, save: bool = True, dofs=PAPER_DOFS) -> list[Path]:  # fmt: skip
+def write(
+    results: Results,
+    folder: str | os.PathLike,
+    figures: bool = True,
+    extra: list[str] = (),
+    title: str | None = None,
+    save: bool = True,
+    dofs=PAPER_DOFS,
+) -> list[Path]:
     """Save ``results`` (unless ``save`` is false) and write the figures and ``report.md`` into ``folder``;
     returns the files written. ``dofs``: those drawn as the paper's Figs. 4-9 (``None``: all 13). ``extra``:
     Markdown lines added after the summary (e.g. the demo's comparison with the ground truth). ``title``
@@ -199,15 +287,28 @@ def write(results: Results, folder: str | os.PathLike, figures: bool = True, ext
         results.title = title
     title = results.title or "jaxthrow analysis"
     paths = results.save(folder) if save else []
-    lines = [f"# {title}", "", f"{len(results.datasets)} trial(s); configuration in `config.toml`, every array "
-             "in `results.nc` (NetCDF, xarray), one row per trial in `summary.csv`.", ""]  # fmt: skip
+    lines = [
+        f"# {title}",
+        "",
+        (
+            f"{len(results.datasets)} trial(s); configuration in `config.toml`, every array "
+            "in `results.nc` (NetCDF, xarray), one row per trial in `summary.csv`."
+        ),
+        "",
+    ]
     if results.failures:
         lines += ["Failed trials:", ""] + [f"- `{k}`: {v}" for k, v in results.failures.items()] + [""]
-    rows = [[f"{v:.1f}" if isinstance(v, float) else str(v) for k, v in row.items() if k in SUMMARY_SHOWN]
-            for row in results.summary]  # fmt: skip
+    rows = [
+        [f"{v:.1f}" if isinstance(v, float) else str(v) for k, v in row.items() if k in SUMMARY_SHOWN]
+        for row in results.summary
+    ]
     lines += _table(rows, list(SUMMARY_SHOWN.values())) + [""] + list(extra)
     for ds in results.datasets:
-        figs = plots.save_figures(ds, folder / "figures" / _safe(ds.attrs["trial"]), dofs=dofs) if figures else []
+        figs = (
+            plots.save_figures(ds, folder / "figures" / _safe(ds.attrs["trial"]), dofs=dofs)
+            if figures
+            else []
+        )
         paths += figs
         lines += trial_section(ds, figs, folder)
     (folder / "report.md").write_text("\n".join(lines) + "\n")

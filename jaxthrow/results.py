@@ -40,15 +40,34 @@ from .gaps import describe as describe_gaps
 from .iaa import VELOCITY_COMPONENT_NAMES
 
 SUMMARY_COLUMNS = (
-    "trial", "source_file", "handedness", "body_mass_kg", "release_time_s", "release_hand_speed_m_s",
-    "hand_speed_peak_m_s", "shoulder_ir_velocity_peak_deg_s", "shoulder_ir_velocity_peak_time_ms",
-    "elbow_extension_velocity_peak_deg_s", "elbow_extension_velocity_peak_time_ms", "shoulder_er_max_deg",
-    "shoulder_er_max_time_ms", "elbow_varus_moment_peak_Nm", "elbow_varus_moment_peak_time_ms",
-    "shoulder_ir_moment_peak_Nm", "shoulder_ir_moment_peak_time_ms", "marker_residual_mean_mm",
-    "marker_residual_max_mm", "ik_converged_fraction", "resimulation_error_max_mm",
-    "driveline_shoulder_ir_velocity_peak_deg_s", "driveline_elbow_extension_velocity_peak_deg_s",
-    "driveline_shoulder_er_max_deg", "upper_arm_length_m", "forearm_length_m", "carrying_angle_deg",
-)  # fmt: skip
+    "trial",
+    "source_file",
+    "handedness",
+    "body_mass_kg",
+    "release_time_s",
+    "release_hand_speed_m_s",
+    "hand_speed_peak_m_s",
+    "shoulder_ir_velocity_peak_deg_s",
+    "shoulder_ir_velocity_peak_time_ms",
+    "elbow_extension_velocity_peak_deg_s",
+    "elbow_extension_velocity_peak_time_ms",
+    "shoulder_er_max_deg",
+    "shoulder_er_max_time_ms",
+    "elbow_varus_moment_peak_Nm",
+    "elbow_varus_moment_peak_time_ms",
+    "shoulder_ir_moment_peak_Nm",
+    "shoulder_ir_moment_peak_time_ms",
+    "marker_residual_mean_mm",
+    "marker_residual_max_mm",
+    "ik_converged_fraction",
+    "resimulation_error_max_mm",
+    "driveline_shoulder_ir_velocity_peak_deg_s",
+    "driveline_elbow_extension_velocity_peak_deg_s",
+    "driveline_shoulder_er_max_deg",
+    "upper_arm_length_m",
+    "forearm_length_m",
+    "carrying_angle_deg",
+)
 
 
 def _dof_units(kind: str) -> str:
@@ -62,29 +81,59 @@ _VARS = {  # name: (dims, units, long name)
     "qd": (("time", "dof"), _dof_units("qd"), "joint velocities (spline derivative)"),
     "qdd": (("time", "dof"), _dof_units("qdd"), "joint accelerations (spline derivative)"),
     "tau": (("time", "dof"), _dof_units("tau"), "generalized forces, M qdd - V - g (inverse dynamics)"),
-    "induced_acceleration": (("time", "dof", "source"), _dof_units("qdd"),
-                             "acceleration of each DOF induced by each source, M^-1 (column)"),
-    "velocity_component": (("time", "dof", "component"), _dof_units("tau"),
-                           "the 15 kinematic components of V (Eqs. 6-7), as generalized forces"),
-    "component_acceleration": (("time", "dof", "component"), _dof_units("qdd"),
-                               "acceleration induced by each component of V"),
-    "joint_moment": (("time", "joint", "axis"), "N m", "moment at the joint centre on the distal side, "
-                     "proximal segment's axes"),
-    "joint_force": (("time", "joint", "axis"), "N", "force at the joint centre on the distal side, "
-                    "proximal segment's axes"),
-    "elbow_varus_moment": (("time",), "N m", "elbow varus moment (positive resists valgus; "
-                           "jaxthrow.clinical_moments)"),
-    "shoulder_ir_moment": (("time",), "N m", "shoulder internal-rotation moment (positive internal; "
-                           "jaxthrow.clinical_moments)"),
-    "hand_speed": (("time",), "m/s", "speed of MP (the hand: the paper's 3rd metacarpophalangeal joint, or the "
-                   "mapping's stand-in for it)"),
+    "induced_acceleration": (
+        ("time", "dof", "source"),
+        _dof_units("qdd"),
+        "acceleration of each DOF induced by each source, M^-1 (column)",
+    ),
+    "velocity_component": (
+        ("time", "dof", "component"),
+        _dof_units("tau"),
+        "the 15 kinematic components of V (Eqs. 6-7), as generalized forces",
+    ),
+    "component_acceleration": (
+        ("time", "dof", "component"),
+        _dof_units("qdd"),
+        "acceleration induced by each component of V",
+    ),
+    "joint_moment": (
+        ("time", "joint", "axis"),
+        "N m",
+        "moment at the joint centre on the distal side, proximal segment's axes",
+    ),
+    "joint_force": (
+        ("time", "joint", "axis"),
+        "N",
+        "force at the joint centre on the distal side, proximal segment's axes",
+    ),
+    "elbow_varus_moment": (
+        ("time",),
+        "N m",
+        "elbow varus moment (positive resists valgus; jaxthrow.clinical_moments)",
+    ),
+    "shoulder_ir_moment": (
+        ("time",),
+        "N m",
+        "shoulder internal-rotation moment (positive internal; jaxthrow.clinical_moments)",
+    ),
+    "hand_speed": (
+        ("time",),
+        "m/s",
+        "speed of MP (the hand: the paper's 3rd metacarpophalangeal joint, or the mapping's stand-in for it)",
+    ),
     "marker_residual_mm": (("time", "marker"), "mm", "distance of each model marker from its measurement"),
     "ik_converged": (("time",), "1", "inverse kinematics converged at this frame"),
-    "contribution": (("dof", "source"), _dof_units("qd"),
-                     "induced acceleration integrated from integral_start_s to release (trunk: to peak speed)"),
+    "contribution": (
+        ("dof", "source"),
+        _dof_units("qd"),
+        "induced acceleration integrated from integral_start_s to release (trunk: to peak speed)",
+    ),
     "window_end_s": (("dof",), "s", "end of each DOF's integrated contribution (release; trunk: peak speed)"),
-    "component_contribution": (("dof", "component"), _dof_units("qd"),
-                               "component acceleration integrated as contribution"),
+    "component_contribution": (
+        ("dof", "component"),
+        _dof_units("qd"),
+        "component acceleration integrated as contribution",
+    ),
     "resimulation_error_mm": (("marker",), "mm", "marker distance, forward re-simulation vs IK, at release"),
     "cutoff_hz": (("marker",), "Hz", "low-pass cutoff of each marker"),
     "measured_markers": (("time", "marker", "axis"), "m", "filtered, resampled markers (model frame)"),
@@ -97,25 +146,34 @@ _VARS = {  # name: (dims, units, long name)
     "flexion_axis": (("axis",), "1", "elbow flexion axis in the upper arm's frame (calibrated)"),
     "pronation_axis": (("axis",), "1", "pronation axis in the forearm's frame (calibrated)"),
     "calibration_rms_mm": (("marker",), "mm", "each marker's RMS residual over the calibration frames"),
-    "driveline_metrics": (("driveline_metric",), "deg/s or deg",
-                          "Driveline's (Visual3D) arm metrics from the lab markers (jaxthrow.isb; NaN: no markers)"),
-}  # fmt: skip
-DRIVELINE_METRICS = ("max_shoulder_internal_rotational_velo", "max_elbow_extension_velo",
-                     "max_shoulder_external_rotation")  # fmt: skip
+    "driveline_metrics": (
+        ("driveline_metric",),
+        "deg/s or deg",
+        "Driveline's (Visual3D) arm metrics from the lab markers (jaxthrow.isb; NaN: no markers)",
+    ),
+}
+DRIVELINE_METRICS = (
+    "max_shoulder_internal_rotational_velo",
+    "max_elbow_extension_velo",
+    "max_shoulder_external_rotation",
+)
 
 
 _COORD_ATTRS = {  # coordinate: (units, long name)
     "time": ("s", "time from ball release"),
     "dof": ("1", "degree of freedom of the model"),
     "dof_type": ("1", "the DOF's joint type: revolute (an angle) or prismatic (a translation)"),
-    "source": ("1", "induced-acceleration source: each DOF's generalized force, V (velocity-dependent), g (gravity)"),
+    "source": (
+        "1",
+        "induced-acceleration source: each DOF's generalized force, V (velocity-dependent), g (gravity)",
+    ),
     "component": ("1", "kinematic component of V (Hirashima et al. 2008, Eqs. 6-7)"),
     "marker": ("1", "model marker: the seven virtual markers, then the lab markers"),
     "driveline_metric": ("1", "Driveline's metric name"),
     "joint": ("1", "joint"),
     "axis": ("1", "x, y, z of the frame the variable names"),
     "segment": ("1", "segment of the 13-DOF model"),
-}  # fmt: skip
+}
 _TRIAL_VARS = {  # per-trial attribute stored as a variable: (units, long name)
     "source_file": ("1", "the marker file the trial was read from"),
     "handedness": ("1", "throwing hand (a left-hander's markers are mirrored y -> -y)"),
@@ -126,9 +184,12 @@ _TRIAL_VARS = {  # per-trial attribute stored as a variable: (units, long name)
     "ik_method": ("1", "the IK: frames (each frame apart) or trajectory (all frames, a smoothness prior)"),
     "calibration_iterations": ("1", "subject calibration steps (-1: no calibration)"),
     "read_as": ("1", "what the readers and the mapping did, one line each"),
-    "filled_gaps": ("1", "gaps filled by a cubic spline (gaps.max_fill_s): marker frames first-last of the file"),
+    "filled_gaps": (
+        "1",
+        "gaps filled by a cubic spline (gaps.max_fill_s): marker frames first-last of the file",
+    ),
     "segment_mass_kg": ("kg", "mass of each segment"),
-}  # fmt: skip
+}
 
 
 def trial_name(trial) -> str:
@@ -142,10 +203,16 @@ def _read_as(prepared, config: Config, name: str) -> list[str]:
     notes = list(trial.notes)
     if not any("converted" in n or "units" in n.lower() or "Units" in n for n in notes):
         notes.insert(0, f"coordinates in {trial.units}, as read (no unit conversion)")
-    how = "detected (the faster wrist)" if config.handedness == "auto" else "given (markers.handedness or --hand)"
+    how = (
+        "detected (the faster wrist)"
+        if config.handedness == "auto"
+        else "given (markers.handedness or --hand)"
+    )
     notes.append(f"{prepared.handedness}-handed, {how}")
     if prepared.handedness == "left":
-        notes.append("left-hander mirrored y -> -y in the model frame, so that the analysis sees a right-hander")
+        notes.append(
+            "left-hander mirrored y -> -y in the model frame, so that the analysis sees a right-hander"
+        )
     base = trial_name(trial)
     if name != base:
         notes.append(f"trial name {base!r} already taken in this batch; named {name!r}")
@@ -171,7 +238,10 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
     a["marker_offset"] = np.asarray(m.marker_offset)
     theta = np.asarray(parameters(m))
     a["shoulder_position"], a["upper_arm_length"], a["forearm_length"], a["carrying_angle"] = (
-        theta[:3], theta[3], theta[4], theta[5]
+        theta[:3],
+        theta[3],
+        theta[4],
+        theta[5],
     )
     a["flexion_axis"] = np.asarray(m.joint_axis[m.dof_index("elbow_EF")])
     a["pronation_axis"] = np.asarray(m.joint_axis[m.dof_index("elbow_PS")])
@@ -191,18 +261,25 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
         "axis": ["x", "y", "z"],
     }
     coords = {k: (k, v, dict(zip(("units", "long_name"), _COORD_ATTRS[k]))) for k, v in coords.items()}
-    coords["dof_type"] = ("dof", list(m.joint_types), dict(zip(("units", "long_name"), _COORD_ATTRS["dof_type"])))
+    coords["dof_type"] = (
+        "dof",
+        list(m.joint_types),
+        dict(zip(("units", "long_name"), _COORD_ATTRS["dof_type"])),
+    )
     attrs = {
         "trial": name,
         "source_file": str(prepared.trial.path),
         "handedness": prepared.handedness,
         "body_mass_kg": prepared.body_mass_kg,
         "release_time_s": prepared.release_time_s,
-        "filter": (f"joint angles low-passed at {config.cutoff_hz:g} Hz after IK of the unfiltered markers"
-                   if config.domain == "angles" else
-                   "unfiltered markers, all frames fitted at once with a prior on q's "
-                   f"{('acceleration', 'jerk')[config.ik_smoothing - 2]} (at the fitted markers' median cutoff_hz)"
-                   if config.ik_method == "trajectory" else "markers low-passed before IK (cutoff_hz per marker)"),
+        "filter": (
+            f"joint angles low-passed at {config.cutoff_hz:g} Hz after IK of the unfiltered markers"
+            if config.domain == "angles"
+            else "unfiltered markers, all frames fitted at once with a prior on q's "
+            f"{('acceleration', 'jerk')[config.ik_smoothing - 2]} (at the fitted markers' median cutoff_hz)"
+            if config.ik_method == "trajectory"
+            else "markers low-passed before IK (cutoff_hz per marker)"
+        ),
         "window_start_s": config.integral_start_s,
         "integral_start_s": config.integral_start_s,
         "resimulation_start_s": config.resimulation_start_s,
@@ -242,11 +319,16 @@ def summary_row(ds: xr.Dataset) -> dict:
         "release_time_s": ds.attrs["release_time_s"],
         "release_hand_speed_m_s": float(ds.hand_speed[zero]),
         "hand_speed_peak_m_s": float(ds.hand_speed.max()),
-        "shoulder_ir_velocity_peak_deg_s": ir, "shoulder_ir_velocity_peak_time_ms": ir_t,
-        "elbow_extension_velocity_peak_deg_s": ext, "elbow_extension_velocity_peak_time_ms": ext_t,
-        "shoulder_er_max_deg": er, "shoulder_er_max_time_ms": er_t,
-        "elbow_varus_moment_peak_Nm": varus, "elbow_varus_moment_peak_time_ms": varus_t,
-        "shoulder_ir_moment_peak_Nm": irm, "shoulder_ir_moment_peak_time_ms": irm_t,
+        "shoulder_ir_velocity_peak_deg_s": ir,
+        "shoulder_ir_velocity_peak_time_ms": ir_t,
+        "elbow_extension_velocity_peak_deg_s": ext,
+        "elbow_extension_velocity_peak_time_ms": ext_t,
+        "shoulder_er_max_deg": er,
+        "shoulder_er_max_time_ms": er_t,
+        "elbow_varus_moment_peak_Nm": varus,
+        "elbow_varus_moment_peak_time_ms": varus_t,
+        "shoulder_ir_moment_peak_Nm": irm,
+        "shoulder_ir_moment_peak_time_ms": irm_t,
         "marker_residual_mean_mm": float(fitted.mean()),
         "marker_residual_max_mm": float(fitted.max()),
         "ik_converged_fraction": float(ds.ik_converged.mean()),
@@ -254,9 +336,10 @@ def summary_row(ds: xr.Dataset) -> dict:
         "driveline_shoulder_ir_velocity_peak_deg_s": float(dl[0]),
         "driveline_elbow_extension_velocity_peak_deg_s": float(dl[1]),
         "driveline_shoulder_er_max_deg": float(dl[2]),
-        "upper_arm_length_m": float(ds.upper_arm_length), "forearm_length_m": float(ds.forearm_length),
+        "upper_arm_length_m": float(ds.upper_arm_length),
+        "forearm_length_m": float(ds.forearm_length),
         "carrying_angle_deg": float(np.degrees(ds.carrying_angle)),
-    }  # fmt: skip
+    }
     return row
 
 
@@ -289,12 +372,17 @@ class Results:
         folder.mkdir(parents=True, exist_ok=True)
         paths = [folder / "results.nc", folder / "summary.csv", folder / "config.toml"]
         stacked = xr.concat(
-            [_attrs_as_vars(ds) for ds in self.datasets], dim="trial", data_vars="all", coords="minimal",
+            [_attrs_as_vars(ds) for ds in self.datasets],
+            dim="trial",
+            data_vars="all",
+            coords="minimal",
             combine_attrs="drop",
         )
         stacked = stacked.assign_coords(trial=self.names)
         for k, v in stacked.variables.items():  # concat keeps no attributes: every variable gets its own back
-            units, long_name = _VARS[k][1:] if k in _VARS else _TRIAL_VARS.get(k) or _COORD_ATTRS.get(k, (None, None))
+            units, long_name = (
+                _VARS[k][1:] if k in _VARS else _TRIAL_VARS.get(k) or _COORD_ATTRS.get(k, (None, None))
+            )
             if k == "trial":
                 units, long_name = "1", "trial name"
             v.attrs.update({"units": units, "long_name": long_name})
@@ -314,7 +402,8 @@ class Results:
         config = self.config
         for key, name in (("mapping", "mapping.toml"), ("bsip", "bsip.csv")):
             value = getattr(config, key)
-            if is_path(value):  # a file, not a bundled name: copied beside config.toml, which names it relatively
+            # a file, not a bundled name: copied beside config.toml, which names it relatively
+            if is_path(value):
                 source, copy = Path(value), folder / name
                 if not copy.exists() or not copy.samefile(source):
                     shutil.copyfile(source, copy)
@@ -370,8 +459,13 @@ def load(folder: str | os.PathLike) -> Results:
         attrs["segment_names"] = " ".join(str(s) for s in ds.segment.values)
         ds = ds.drop_vars([*_TRIAL_ATTRS, "segment_mass_kg", "segment"])
         ds.attrs = {
-            "trial": str(name), **attrs, "window_start_s": config.integral_start_s,
-            "integral_start_s": config.integral_start_s, "resimulation_start_s": config.resimulation_start_s,
-        }  # fmt: skip
+            "trial": str(name),
+            **attrs,
+            "window_start_s": config.integral_start_s,
+            "integral_start_s": config.integral_start_s,
+            "resimulation_start_s": config.resimulation_start_s,
+        }
         datasets.append(ds)
-    return Results(datasets, config, json.loads(stacked.attrs.get("failures", "{}")), stacked.attrs.get("title"))
+    return Results(
+        datasets, config, json.loads(stacked.attrs.get("failures", "{}")), stacked.attrs.get("title")
+    )

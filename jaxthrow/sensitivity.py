@@ -78,9 +78,14 @@ def scale_model(model: Model, f: Factors) -> Model:
     return eqx.tree_at(
         lambda m: (m.segment_mass, m.segment_com, m.segment_inertia, m.joint_position, m.marker_offset),
         model,
-        (model.segment_mass * fm, model.segment_com * fc[:, None], model.segment_inertia * fi[:, None, None],
-         model.joint_position * fj[:, None], model.marker_offset * fk[:, None]),
-    )  # fmt: skip
+        (
+            model.segment_mass * fm,
+            model.segment_com * fc[:, None],
+            model.segment_inertia * fi[:, None, None],
+            model.joint_position * fj[:, None],
+            model.marker_offset * fk[:, None],
+        ),
+    )
 
 
 class Inputs(NamedTuple):
@@ -110,8 +115,9 @@ def hand_speed(model: Model, q, qd):
     return jnp.linalg.norm(jax.jvp(lambda q: marker_positions(model, q)[mp], (q,), (qd,))[1])
 
 
-def release_speed(model: Model, t, tau, q0, qd0, t_start: float = -0.15, t_end: float = 0.0,
-                  dt: float = RESIM_DT):  # fmt: skip
+def release_speed(
+    model: Model, t, tau, q0, qd0, t_start: float = -0.15, t_end: float = 0.0, dt: float = RESIM_DT
+):
     """Speed of the hand (MP marker, m/s) at ``t_end`` (release) after RK4 integration of
     ``M qdd = tau(t) + V + g`` from ``(q0, qd0)`` at ``t_start`` (:func:`jaxthrow.resimulate`; ``t`` concrete).
     A scalar, differentiable in ``model``, ``tau``, ``q0`` and ``qd0``."""
@@ -171,24 +177,47 @@ def _gradients(model, t: tuple, tau, q0, qd0, width_s, centre_s, t_start: float,
     inputs = Inputs(np.asarray(t), tau, q0, qd0)
     z = jnp.zeros(model.nq)
     # Only the arrays reported are differentiated (the others are folded where 0 or +-1, as the forward pass's).
-    spec = eqx.tree_at(lambda m: [getattr(m, n) for n in _ARRAYS], jax.tree.map(lambda _: False, model),
-                       [True] * len(_ARRAYS))  # fmt: skip
+    spec = eqx.tree_at(
+        lambda m: [getattr(m, n) for n in _ARRAYS],
+        jax.tree.map(lambda _: False, model),
+        [True] * len(_ARRAYS),
+    )
     arrays, rest = eqx.partition(model, spec)
     f = lambda m, *p: _speed_of(eqx.combine(m, rest), *p, inputs, width_s, centre_s, t_start, dt)
     with assume_structure(known):  # the model's structure, known before the trace (the model is traced here)
         return jax.value_and_grad(f, argnums=(0, 1, 2, 3))(arrays, Factors.ones(), z, z)
 
 
-def release_speed_gradients(model: Model, inputs: Inputs, width_s=0.02, centre_s=-0.01, dt: float = RESIM_DT
-                            ) -> ReleaseSpeedGradients:  # fmt: skip
+def release_speed_gradients(
+    model: Model, inputs: Inputs, width_s=0.02, centre_s=-0.01, dt: float = RESIM_DT
+) -> ReleaseSpeedGradients:
     """Release speed and all its gradients in one reverse pass (see :class:`ReleaseSpeedGradients`), from
     ``inputs.t[0]`` to release; the torque perturbations use the window ``(centre_s, width_s)`` (scalars or
     ``(nq,)``) of :func:`perturb_torques`. One compilation per window."""
     t = tuple(float(x) for x in np.asarray(inputs.t))
-    v, (gm, gf, ga, gs) = _gradients(model, t, inputs.tau, inputs.q0, inputs.qd0, jnp.asarray(width_s, float),
-                                     jnp.asarray(centre_s, float), t[0], float(dt), structure(model))  # fmt: skip
-    return ReleaseSpeedGradients(v, gm.segment_mass, gm.segment_com, gm.segment_inertia, gm.joint_position,
-                                 gm.marker_offset, gf, ga, gs)  # fmt: skip
+    v, (gm, gf, ga, gs) = _gradients(
+        model,
+        t,
+        inputs.tau,
+        inputs.q0,
+        inputs.qd0,
+        jnp.asarray(width_s, float),
+        jnp.asarray(centre_s, float),
+        t[0],
+        float(dt),
+        structure(model),
+    )
+    return ReleaseSpeedGradients(
+        v,
+        gm.segment_mass,
+        gm.segment_com,
+        gm.segment_inertia,
+        gm.joint_position,
+        gm.marker_offset,
+        gf,
+        ga,
+        gs,
+    )
 
 
 class FrontEnd(NamedTuple):
@@ -268,16 +297,23 @@ def outcome(model: Model, t, q, qd, qdd) -> Outcome:
 
     tau, clin, ia = jax.vmap(frame)(jnp.asarray(t), q, qd, qdd)
     c = trapezoid(t, ia)
-    return Outcome(jnp.max(jnp.abs(tau), axis=0), jnp.max(clin[:, 0]), jnp.max(clin[:, 1]), c,
-                   c / jnp.sum(jnp.abs(c), axis=1, keepdims=True))  # fmt: skip
+    return Outcome(
+        jnp.max(jnp.abs(tau), axis=0),
+        jnp.max(clin[:, 0]),
+        jnp.max(clin[:, 1]),
+        c,
+        c / jnp.sum(jnp.abs(c), axis=1, keepdims=True),
+    )
 
 
 def sample_factors(key, n: int, spread: Sequence[float] = BSIP_SPREAD) -> Factors:
     """``n`` independent uniform factors ``1 + U(-a, a)`` per segment, ``a = spread`` for (mass, CoM,
     inertia); lengths 1. ``spread = (0, 0, 0)`` gives factors of exactly 1."""
     ks = jax.random.split(key, 3)
-    u = [1.0 + a * jax.random.uniform(k, (n, len(INERTIAL_SEGMENTS)), minval=-1.0, maxval=1.0)
-         for k, a in zip(ks, spread)]  # fmt: skip
+    u = [
+        1.0 + a * jax.random.uniform(k, (n, len(INERTIAL_SEGMENTS)), minval=-1.0, maxval=1.0)
+        for k, a in zip(ks, spread)
+    ]
     return Factors(*u, jnp.ones((n, len(INERTIAL_SEGMENTS))))
 
 
@@ -303,12 +339,16 @@ def _linear_std(model, t, q, qd, qdd, spread):
     J = jax.jacfwd(lambda f: outcome(scale_model(model, f), t, q, qd, qdd))(Factors.ones())  # out + (4,)
     n = len(INERTIAL_SEGMENTS)
     var = Factors(*(jnp.full(n, a**2 / 3) for a in spread), jnp.zeros(n))
-    return jax.tree.map(lambda F: jnp.sqrt(sum(jnp.sum(j**2 * v, axis=-1) for j, v in zip(F, var))), J,
-                        is_leaf=lambda x: isinstance(x, Factors))  # fmt: skip
+    return jax.tree.map(
+        lambda F: jnp.sqrt(sum(jnp.sum(j**2 * v, axis=-1) for j, v in zip(F, var))),
+        J,
+        is_leaf=lambda x: isinstance(x, Factors),
+    )
 
 
-def bsip_uncertainty(model: Model, t, q, qd, qdd, key, n: int = 1000, spread: Sequence[float] = BSIP_SPREAD,
-                     batch: int = 50) -> Uncertainty:  # fmt: skip
+def bsip_uncertainty(
+    model: Model, t, q, qd, qdd, key, n: int = 1000, spread: Sequence[float] = BSIP_SPREAD, batch: int = 50
+) -> Uncertainty:
     """Monte-Carlo of :func:`outcome` over ``n`` models with uniform BSIP factors (:func:`sample_factors`),
     ``batch`` models vmapped per call (one call in flight at a time), and the first-order estimate of the
     same spread."""

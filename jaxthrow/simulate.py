@@ -198,8 +198,15 @@ def _adjoint_stage(model: Model, num, carry, x, outer):
     gQ, gQD, ctau = _forward_vjp_scalars(model, num, Q, QD, K, cK)
     # kq_i = QD_i: into the step's sum and stage i+1's position
     gQD = [s.add(s.add(g, s.mul(b, u)), v) for g, u, v in zip(gQD, lq1, ckq)]
-    return _stack([*(s.add(u, v) for u, v in zip(lq, gQ)), *(s.add(u, v) for u, v in zip(lqd, gQD)),
-                   *(s.mul(a, g) for g in gQ), *(s.mul(a, g) for g in gQD), *ctau])  # fmt: skip
+    return _stack(
+        [
+            *(s.add(u, v) for u, v in zip(lq, gQ)),
+            *(s.add(u, v) for u, v in zip(lqd, gQD)),
+            *(s.mul(a, g) for g in gQ),
+            *(s.mul(a, g) for g in gQD),
+            *ctau,
+        ]
+    )
 
 
 @_rk4.def_bwd
@@ -213,8 +220,9 @@ def _rk4_bwd(residuals, cotangents, perturbed, primals, dt, known):
     model, xs, q0, _ = primals
     stages, qn, qdn, qddn = residuals
     nq, n_steps = model.nq, xs.shape[0]
-    cq, cqd, cqdd, cqddn = (jnp.zeros_like(x) if c is None else c
-                            for c, x in zip(cotangents, (xs[:, 0], xs[:, 0], xs[:, 0], q0)))  # fmt: skip
+    cq, cqd, cqdd, cqddn = (
+        jnp.zeros_like(x) if c is None else c for c, x in zip(cotangents, (xs[:, 0], xs[:, 0], xs[:, 0], q0))
+    )
     num = _fast_numbers(model, known)
     coef = jnp.stack([jnp.asarray(_A) * dt, jnp.asarray(_B) * dt, jnp.asarray([1.0, 0.0, 0.0, 0.0])], axis=1)
     per_stage = jnp.concatenate([jnp.broadcast_to(coef, (n_steps, 4, 3)), stages], axis=2)
@@ -223,26 +231,45 @@ def _rk4_bwd(residuals, cotangents, perturbed, primals, dt, known):
         gq, gqd, gqdd, per = x
         outer = jnp.concatenate([carry + jnp.concatenate([gq, gqd]), gqdd])
         c = jnp.concatenate([outer[: 2 * nq], jnp.zeros(3 * nq)])
-        c, ys = jax.lax.scan(lambda c, x: (c := _adjoint_stage(model, num, c, x, outer), c), c, per, reverse=True)
+        c, ys = jax.lax.scan(
+            lambda c, x: (c := _adjoint_stage(model, num, c, x, outer), c), c, per, reverse=True
+        )
         return c[: 2 * nq], ys[:, 4 * nq :]
 
     # qddn = forward_dynamics(qn, qdn, tau_n), an output of its own
-    last = _adjoint_stage(model, num, jnp.zeros(5 * nq), jnp.concatenate([jnp.zeros(3), qn, qdn, qddn]),
-                          jnp.concatenate([jnp.zeros(2 * nq), cqddn]))  # fmt: skip
+    last = _adjoint_stage(
+        model,
+        num,
+        jnp.zeros(5 * nq),
+        jnp.concatenate([jnp.zeros(3), qn, qdn, qddn]),
+        jnp.concatenate([jnp.zeros(2 * nq), cqddn]),
+    )
     carry, ctau = jax.lax.scan(step, last[: 2 * nq], (cq, cqd, cqdd, per_stage), reverse=True)
     ctau_n = last[4 * nq :]
     cmodel = jax.tree.map(lambda _: None, model)  # zero where no number depends on a perturbed array
     numbers = _numbers_of(model, perturbed[0])
     if numbers:
-        frames = [jnp.concatenate([x.reshape(-1, nq), y[None]]) for x, y in
-                  ((stages[..., :nq], qn), (stages[..., nq : 2 * nq], qdn), (stages[..., 2 * nq :], qddn),
-                   (ctau, ctau_n))]  # fmt: skip
-        values = jnp.broadcast_to(_number_values(model, numbers), (len(frames[0]), sum(map(len, numbers.values()))))
-        per_frame = jax.vmap(lambda v, *x: _forward_vjp_numbers(model, known, numbers, v, *x))(values, *frames)
+        frames = [
+            jnp.concatenate([x.reshape(-1, nq), y[None]])
+            for x, y in (
+                (stages[..., :nq], qn),
+                (stages[..., nq : 2 * nq], qdn),
+                (stages[..., 2 * nq :], qddn),
+                (ctau, ctau_n),
+            )
+        ]
+        values = jnp.broadcast_to(
+            _number_values(model, numbers), (len(frames[0]), sum(map(len, numbers.values())))
+        )
+        per_frame = jax.vmap(lambda v, *x: _forward_vjp_numbers(model, known, numbers, v, *x))(
+            values, *frames
+        )
         cmodel = jax.vjp(_numbers, model)[1](_scattered(model, numbers, jnp.sum(per_frame, axis=0)))[0]
         cmodel = jax.tree.map(lambda c, p: c if p else None, cmodel, perturbed[0])
     ctau = ctau.at[-1, 3].add(ctau_n)
-    return tuple(c if p else None for c, p in zip((cmodel, ctau, carry[:nq], carry[nq:]), (True, *perturbed[1:])))
+    return tuple(
+        c if p else None for c, p in zip((cmodel, ctau, carry[:nq], carry[nq:]), (True, *perturbed[1:]))
+    )
 
 
 _integrate = eqx.filter_jit(_integrated)

@@ -85,7 +85,7 @@ def inertia_to_world(R, p, m, h, Io):
     with ``[a]x [b]x = b a^T - (a . b) 1``.
     """
     hR = matvec(R, h)
-    outer = lambda a, b: a[..., :, None] * b[..., None, :]  # noqa: E731
+    outer = lambda a, b: a[..., :, None] * b[..., None, :]
     eye = jnp.eye(3)
     mm = m[..., None, None]
     shift = outer(hR, p) + outer(p, hR) - 2.0 * dot(p, hR)[..., None, None] * eye

@@ -12,7 +12,8 @@ inverse dynamics (:func:`jaxthrow.rnea`), with the ball in the hand for ``t < 0`
 The throw (``profile="fastball"``, seed 0, default model): trunk forward ~1.6 m/s at release; trunk rotation
 (``trunk_LR``) peaks first, ~980 deg/s at -39 ms; maximum external rotation ~170 deg (``shoulder_IE`` ~ -170
 deg) at -22 ms; elbow extension ~2400 deg/s at -18 ms; shoulder internal rotation ~5400 deg/s at +3 ms; the
-hand (MP) at ~31 m/s (on :func:`lab_model`: ~27 m/s), its peak, at release, and ~16 m/s 20 ms later. On :func:`lab_model` (the thrower
+hand (MP) at ~31 m/s (on :func:`lab_model`: ~27 m/s), its peak, at release, and ~16 m/s 20 ms later. On
+:func:`lab_model` (the thrower
 the demo samples), elbow varus and shoulder internal-rotation moments peak at ~107 N m (-16 ms), and every
 generalized force stays within 90 % of the range that the bundled real pitches show (default configuration,
 -250..+50 ms); the default model's elbow, a plain hinge without the lab thrower's carrying angle and tilted axes,
@@ -51,11 +52,15 @@ _FASTBALL = {
     "trunk_LM": (0.0, [(-8.2, -0.0387, 0.0245)]),
     "trunk_LR": (-85.0, [(120.6, -0.0440, 0.0556), (20.5, 0.0004, 0.0597)]),
     "shoulder_FE": (-25.0, [(28.3, -0.0295, 0.0207), (44.6, 0.0236, 0.0239), (-21.9, -0.0206, 0.0116)]),
-    "shoulder_ED": (0.0, [(32.3, -0.0750, 0.0200), (-9.4, 0.0227, 0.0197), (-19.7, 0.0187, 0.0218), (-30.2, -0.0218, 0.0251)]),
-    "shoulder_IE": (-50.0, [(-116.1, -0.0929, 0.0424), (156.9, 0.0019, 0.0109), (-21.5, 0.0249, 0.0285), (-15.0, -0.0393, 0.0297)]),
-    "elbow_EF": (80.0, [(11.6, -0.1182, 0.0247), (-80.3, -0.0184, 0.0132), (27.3, 0.0277, 0.0281), (-11.6, -0.0405, 0.0320)]),
+    "shoulder_ED": (0.0, [(32.3, -0.0750, 0.0200), (-9.4, 0.0227, 0.0197), (-19.7, 0.0187, 0.0218),
+                          (-30.2, -0.0218, 0.0251)]),
+    "shoulder_IE": (-50.0, [(-116.1, -0.0929, 0.0424), (156.9, 0.0019, 0.0109), (-21.5, 0.0249, 0.0285),
+                            (-15.0, -0.0393, 0.0297)]),
+    "elbow_EF": (80.0, [(11.6, -0.1182, 0.0247), (-80.3, -0.0184, 0.0132), (27.3, 0.0277, 0.0281),
+                        (-11.6, -0.0405, 0.0320)]),
     "elbow_PS": (-10.0, [(94.3, 0.0139, 0.0119), (10.2, 0.0261, 0.0281), (-60.2, -0.0652, 0.0738)]),
-    "wrist_FE": (-10.0, [(-38.6, -0.0680, 0.0165), (25.5, 0.0053, 0.0112), (-10.0, 0.0252, 0.0308), (-22.4, -0.0380, 0.0258)]),
+    "wrist_FE": (-10.0, [(-38.6, -0.0680, 0.0165), (25.5, 0.0053, 0.0112), (-10.0, 0.0252, 0.0308),
+                         (-22.4, -0.0380, 0.0258)]),
     "wrist_UR": (0.0, [(11.1, 0.0091, 0.0170), (4.1, 0.0261, 0.0295), (55.4, -0.0302, 0.0168)]),
 }  # fmt: skip
 # The first synthetic pitch (``profile="narrow"``): narrow steps at release, the hand decelerating hard after it.

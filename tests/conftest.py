@@ -21,9 +21,9 @@ if not os.environ.get("JAXTHROW_TEST_XLA_DEFAULTS"):
         if _flag.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
             os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flag}".strip()
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import jax  # noqa: E402  (after XLA_FLAGS is set)
+import numpy as np  # noqa: E402  (after XLA_FLAGS is set)
+import pytest  # noqa: E402  (after XLA_FLAGS is set)
 
 jax.config.update("jax_enable_x64", True)
 

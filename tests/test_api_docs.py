@@ -39,7 +39,7 @@ def _params(signature: str) -> list[str] | None:
     if not signature.startswith("("):
         return None
     depth = 0
-    for end, ch in enumerate(signature):
+    for end, ch in enumerate(signature):  # noqa: B007  (end is the loop's result, used after it)
         depth += ch == "("
         depth -= ch == ")"
         if depth == 0:
@@ -114,9 +114,18 @@ def test_documented_names_exist_with_their_signatures(line, names, sigs):
             actual = [a for a in actual if a != "self"]
         ours = [a if d is None else d for d, a in zip(documented, actual)]
         assert ours == actual[: len(documented)], (f"docs/api.md:{line}: {name}", documented, actual)
-        required = [p.name for p in sig.parameters.values() if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.name != "self"]
+        required = [
+            p.name
+            for p in sig.parameters.values()
+            if p.default is p.empty
+            and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+            and p.name != "self"
+        ]
         missing = [r for r in required if r not in ours]
-        assert not missing, (f"docs/api.md:{line}: {name} takes required {missing}, not documented", documented)
+        assert not missing, (
+            f"docs/api.md:{line}: {name} takes required {missing}, not documented",
+            documented,
+        )
 
 
 def test_every_public_name_is_documented():

@@ -53,8 +53,13 @@ def test_de_leva_trunk_parts_sum_to_trunk(de_leva, sex):
 
 def test_de_leva_has_both_endpoint_definitions(de_leva):
     for sex in bsip.SEXES:
-        for seg, ends in [("hand", ("WJC", "MET3")), ("hand", ("WJC", "DAC3")), ("trunk", ("CERV", "MIDH")),
-                          ("trunk", ("SUPR", "MIDH")), ("upper_trunk", ("CERV", "XYPH"))]:  # fmt: skip
+        for seg, ends in [
+            ("hand", ("WJC", "MET3")),
+            ("hand", ("WJC", "DAC3")),
+            ("trunk", ("CERV", "MIDH")),
+            ("trunk", ("SUPR", "MIDH")),
+            ("upper_trunk", ("CERV", "XYPH")),
+        ]:
             row = bsip.find_row(de_leva, seg, sex, ends)
             assert all(not math.isnan(r) for r in row.radii), (seg, sex, ends)
 
@@ -134,8 +139,11 @@ def test_scale_ae1992_matches_hand_computation(ae):
     p = bsip.scale_segment(ae, "upper_arm", "male", W, L, ("ACRO", "EJC"))
     assert float(p.mass) == pytest.approx(-0.36785 + 1.15588 * L + 0.02712 * W, rel=1e-12)
     assert float(p.com) == pytest.approx(0.529 * L, rel=1e-12)
-    I_cm2 = [-317.679 + 1007.85 * L + 1.85249 * W, -312.14 + 999.691 * L + 1.74277 * W,
-             -11.1029 - 44.8794 * L + 0.71203 * W]  # fmt: skip
+    I_cm2 = [
+        -317.679 + 1007.85 * L + 1.85249 * W,
+        -312.14 + 999.691 * L + 1.74277 * W,
+        -11.1029 - 44.8794 * L + 0.71203 * W,
+    ]
     np.testing.assert_allclose(p.inertia, np.array(I_cm2) / 1e4, rtol=1e-12)  # kg cm^2 -> kg m^2
     frac = bsip.scale_segment(ae, "upper_arm", "male", W, L, ("ACRO", "EJC"), mass_from="fraction")
     assert float(frac.mass) == pytest.approx(0.027 * W, rel=1e-12)
@@ -220,31 +228,54 @@ def test_save_load_round_trip(tmp_path, name):
     [
         ("segment,sex,proximal,distal,com_fraction,mass_pct\n", r"unknown column\(s\) \['mass_pct'\]"),
         ("segment,sex,proximal,mass_fraction\n", r"missing required column\(s\) \['distal', 'com_fr"),
-        ("segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,WJC,MET3,0.0061,abc\n",
-         r"line 2: column 'com_fraction' is 'abc', expected a number"),
-        ("segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,WJC,MET3,0.61,79.0\n",
-         r"line 2: com_fraction 79.0, expected a fraction in \(0, 1\] \(not percent\)"),
-        ("segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,M,WJC,MET3,0.0061,0.79\n",
-         r"line 2: sex 'M'"),
-        ("segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,,MET3,0.0061,0.79\n",
-         r"line 2: empty 'proximal'"),
-        ("segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,WJC,MET3,0.0061\n",
-         r"line 2: 5 cells, expected 6"),
-        (("segment,sex,proximal,distal,mass_fraction,com_fraction,r_sagittal,r_transverse,r_longitudinal\n"
-         "hand,male,WJC,MET3,0.0061,0.79,0.628,0.513,\n"), r"radii of gyration given in part"),
-        ("segment,sex,proximal,distal,com_fraction,mass_a0,mass_a1,mass_a2\nhand,male,WJC,MET3,0.79,,,\n",
-         r"line 2: no mass"),
-        (("# c\nsegment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,WJC,MET3,0.0061,0.79\n"
-         "hand,male,WJC,MET3,0.0062,0.79\n"), r"line 4: duplicate row for hand \(male\) WJC->MET3"),
+        (
+            "segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,WJC,MET3,0.0061,abc\n",
+            r"line 2: column 'com_fraction' is 'abc', expected a number",
+        ),
+        (
+            "segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,WJC,MET3,0.61,79.0\n",
+            r"line 2: com_fraction 79.0, expected a fraction in \(0, 1\] \(not percent\)",
+        ),
+        (
+            "segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,M,WJC,MET3,0.0061,0.79\n",
+            r"line 2: sex 'M'",
+        ),
+        (
+            "segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,,MET3,0.0061,0.79\n",
+            r"line 2: empty 'proximal'",
+        ),
+        (
+            "segment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,WJC,MET3,0.0061\n",
+            r"line 2: 5 cells, expected 6",
+        ),
+        (
+            (
+                "segment,sex,proximal,distal,mass_fraction,com_fraction,r_sagittal,r_transverse,r_longitudinal\n"
+                "hand,male,WJC,MET3,0.0061,0.79,0.628,0.513,\n"
+            ),
+            r"radii of gyration given in part",
+        ),
+        (
+            "segment,sex,proximal,distal,com_fraction,mass_a0,mass_a1,mass_a2\nhand,male,WJC,MET3,0.79,,,\n",
+            r"line 2: no mass",
+        ),
+        (
+            (
+                "# c\nsegment,sex,proximal,distal,mass_fraction,com_fraction\nhand,male,WJC,MET3,0.0061,0.79\n"
+                "hand,male,WJC,MET3,0.0062,0.79\n"
+            ),
+            r"line 4: duplicate row for hand \(male\) WJC->MET3",
+        ),
     ],
-)  # fmt: skip
+)
 def test_csv_validation(text, message):
     with pytest.raises(ValueError, match=message):
         bsip.parse_table(text, "t.csv")
 
 
-@pytest.mark.parametrize("name, segment, ends", [("de_leva", "hand", ("WJC", "MET3")),
-                                                 ("ae1992", "upper_arm", ("ACRO", "EJC"))])  # fmt: skip
+@pytest.mark.parametrize(
+    "name, segment, ends", [("de_leva", "hand", ("WJC", "MET3")), ("ae1992", "upper_arm", ("ACRO", "EJC"))]
+)
 def test_gradients_match_finite_differences(name, segment, ends):
     t = bsip.load_table(name)
 

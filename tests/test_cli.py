@@ -86,12 +86,25 @@ def test_analyze_and_batch_on_the_bundled_pitches(tmp_path):
         (["batch", "."], "the following arguments are required: --out"),
         (["report", "/nonexistent"], "no results.nc"),
         (["analyze", bundled_trials()[0], "--body-mass", "0"], "expected a positive mass"),
+        (["analyze", bundled_trials()[0], "--hand", "both"], "argument --hand: invalid choice"),
+        (["nonsense"], "invalid choice: 'nonsense'"),
+        (["preview"], "invalid choice: 'preview'"),  # retired (issue 17): `analyze` runs the whole pipeline
     ],
 )
 def test_user_errors_are_one_line(argv, message, tmp_path):
     rc, out, err = _run(argv)
     assert rc == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("jaxthrow: error: ") and message in err, err
+
+
+def test_unreadable_or_unknown_trial_is_one_line(tmp_path):
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(bundled_trials()[0].read_bytes()[:1000])
+    rc, out, err = _run(["analyze", cut])
+    assert rc == 2 and out == "" and err.count("\n") == 1 and "cut.c3d: not a readable C3D file" in err, err
+    unknown = shutil.copy(bundled_trials()[0], tmp_path / "someone.c3d")  # not in the bundled metadata
+    rc, out, err = _run(["analyze", unknown, "--out", tmp_path / "o"])
+    assert rc == 2 and err.count("\n") == 1 and "someone.c3d: body mass unknown" in err, err
 
 
 def test_bad_config_key_is_one_line(tmp_path):

@@ -33,9 +33,9 @@ def test_bare_command_prints_usage():
 def test_a_folder_given_to_analyze(tmp_path):
     rc, out, err = _run(["analyze", tmp_path])
     assert rc == 2 and out == ""
-    assert (
-        err
-        == f"jaxthrow: error: {tmp_path}: is a folder: use `jaxthrow batch {tmp_path} --out DIR` for a folder of trials\n"
+    assert err == (
+        f"jaxthrow: error: {tmp_path}: is a folder: "
+        f"use `jaxthrow batch {tmp_path} --out DIR` for a folder of trials\n"
     )
 
 

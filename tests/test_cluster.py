@@ -98,8 +98,9 @@ def test_a_killed_worker_and_a_file_missing_on_the_workers(pitches, client, tmp_
     pids = set(client.run(os.getpid).values())
     killer = threading.Thread(target=kill)
     killer.start()
-    results, skipped = batch.run(files + [gone], out, Config(), _read, chunk=1, progress=progress,
-                                 log=lines.append, client=client)  # fmt: skip
+    results, skipped = batch.run(
+        files + [gone], out, Config(), _read, chunk=1, progress=progress, log=lines.append, client=client
+    )
     killer.join()
     assert killed and killed[0] in pids, "no worker was killed in the middle of a task"
     assert skipped == 0 and [e[1] for e in events] == [1, 2, 3] and events[-1] == ("analyze", 3, 3)

@@ -25,7 +25,7 @@ from jaxthrow.mapping import load_mapping
 OBP = """user,session,session_pitch,session_mass_kg,session_height_m,age_yrs,playing_level,pitch_speed_mph,filename_new,modelname_new
 874,1562,1562_1,95.7096,1.8542,20.81,college,91.8,000874_001562_73_211_003_FF_918.c3d,000874_001562_model.c3d
 2,3034,3034_1,93.8952,1.8542,20.05,college,80.9,000002_003034_73_207_002_FF_809,000002_003034_model.c3d
-"""
+"""  # noqa: E501  (an OBP metadata table, verbatim)
 
 
 def _run(argv):
@@ -40,8 +40,13 @@ def test_metadata_table_matching(tmp_path):
     path.write_text(OBP)
     table = metadata.read_table(path)
     s = table.find("/data/000874_001562_73_211_003_FF_918.c3d")  # by file name
-    assert (s.trial, s.body_mass_kg, s.height_m, s.handedness, s.release_time_s) == ("1562_1", 95.7096, 1.8542,
-                                                                                       None, None)  # fmt: skip
+    assert (s.trial, s.body_mass_kg, s.height_m, s.handedness, s.release_time_s) == (
+        "1562_1",
+        95.7096,
+        1.8542,
+        None,
+        None,
+    )
     assert s.row["playing_level"] == "college"  # unknown columns kept as cells, not used
     assert table.find("000002_003034_73_207_002_FF_809.trc").trial == "3034_1"  # by stem
     with pytest.raises(ValueError) as e:
@@ -50,16 +55,19 @@ def test_metadata_table_matching(tmp_path):
         f"/data/other_pitch.c3d: no row in the metadata table {path} (column 'filename_new' has neither "
         "'other_pitch.c3d' nor 'other_pitch')"
     )
-    trial = metadata.apply(Trial(Path("x/000874_001562_73_211_003_FF_918.c3d"), ("A",), np.zeros((2, 1, 3)), 360.0),
-                           s)  # fmt: skip
+    trial = metadata.apply(
+        Trial(Path("x/000874_001562_73_211_003_FF_918.c3d"), ("A",), np.zeros((2, 1, 3)), 360.0), s
+    )
     assert trial.body_mass == 95.7096 and trial.height == 1.8542 and trial.metadata["trial"] == "1562_1"
 
     # another layout, by the config's column map; a relative table path is the config file's folder
     other = tmp_path / "subjects.csv"
     other.write_text("Trial,Mass,Hand,Release,Name,Notes\npitch_01,82,L,1.25,first,x\npitch_02,,right,,,\n")
     cfg = tmp_path / "c.toml"
-    cfg.write_text('[subject]\nmetadata = "subjects.csv"\n[metadata]\nfile = "Trial"\nbody_mass_kg = "Mass"\n'
-                   'handedness = "Hand"\nrelease_time_s = "Release"\ntrial = "Name"\n')  # fmt: skip
+    cfg.write_text(
+        '[subject]\nmetadata = "subjects.csv"\n[metadata]\nfile = "Trial"\nbody_mass_kg = "Mass"\n'
+        'handedness = "Hand"\nrelease_time_s = "Release"\ntrial = "Name"\n'
+    )
     config = load_config(cfg)
     assert config.metadata == str(other)
     t = metadata.read_table(config.metadata, metadata.columns(config))
@@ -72,13 +80,28 @@ def test_metadata_table_matching(tmp_path):
         ("Trial,Mass\np1,abc\n", mass, f"{other}: line 2: Mass = 'abc', expected a positive number (kg)"),
         ("Trial,Mass\np1,-3\n", mass, f"{other}: line 2: Mass = '-3', expected a positive number (kg)"),
         ("Trial,Hand\np1,both\n", hand, f"{other}: line 2: Hand = 'both', expected right or left (R, L)"),
-        ("File,Mass\np1,80\n", mass, f"{other}: no column 'Trial' (the trial's file; set metadata.file to the "
-         "column's name); columns: File, Mass"),
-        ("Trial,Weight\np1,80\n", mass, f"{other}: no column 'Mass' (the trial's body mass kg; set "
-         "metadata.body_mass_kg to the column's name); columns: Trial, Weight"),
+        (
+            "File,Mass\np1,80\n",
+            mass,
+            (
+                f"{other}: no column 'Trial' (the trial's file; set metadata.file to the "
+                "column's name); columns: File, Mass"
+            ),
+        ),
+        (
+            "Trial,Weight\np1,80\n",
+            mass,
+            (
+                f"{other}: no column 'Mass' (the trial's body mass kg; set "
+                "metadata.body_mass_kg to the column's name); columns: Trial, Weight"
+            ),
+        ),
         ("Trial,Mass\np1,80\np1.c3d,81\n", mass, None),  # the name before the stem: no ambiguity
-        ("Trial,Mass\np1.c3d,80\np1.c3d,81\n", mass, f"{other}: lines 2, 3 all name the trial p1.c3d; expected one "
-         "row each"),
+        (
+            "Trial,Mass\np1.c3d,80\np1.c3d,81\n",
+            mass,
+            f"{other}: lines 2, 3 all name the trial p1.c3d; expected one row each",
+        ),
     ]
     for i, (text, cols, message) in enumerate(cases):
         other.write_text(text)
@@ -102,7 +125,9 @@ def test_bundled_rows_come_from_the_metadata_module():
 
 def _signal_trial(T=400, rate=360.0):
     t = np.arange(T) / rate
-    x = np.stack([0.3 * np.sin(2 * np.pi * 3.0 * t), 0.2 * np.cos(2 * np.pi * 5.0 * t) + 1.0, 0.05 * t**2], -1)
+    x = np.stack(
+        [0.3 * np.sin(2 * np.pi * 3.0 * t), 0.2 * np.cos(2 * np.pi * 5.0 * t) + 1.0, 0.05 * t**2], -1
+    )
     X = np.stack([x, x + 0.1, x - 0.1], axis=1)  # markers A, B, C
     return Trial(Path("signal.c3d"), ("A", "B", "C"), X, rate), X
 
@@ -135,8 +160,9 @@ def test_gaps_are_filled_by_a_spline_against_a_known_signal():
         "signal.c3d: gap inside the analysis window (frames 172-260) longer than gaps.max_fill_s (10 frames) or "
         "at an end of the file: B frames 200-229 (30, 83.3 ms); fill them, or raise gaps.max_fill_s"
     )
-    cut, first = gaps.place_gaps(dataclasses.replace(filled, metadata={"release_time_s": "0.9"}), left,
-                                 (0.75, 1.0), 10)  # fmt: skip
+    cut, first = gaps.place_gaps(
+        dataclasses.replace(filled, metadata={"release_time_s": "0.9"}), left, (0.75, 1.0), 10
+    )
     assert first == 230 and cut.n_frames == 400 - 230 and not np.isnan(cut.markers[:, :2]).any()
     assert float(cut.metadata["release_time_s"]) == pytest.approx(0.9 - 230 / 360.0)
 
@@ -144,7 +170,13 @@ def test_gaps_are_filled_by_a_spline_against_a_known_signal():
 def test_source_markers_of_a_mapping():
     mp = load_mapping("driveline")
     right = gaps.source_markers(mp, "right")
-    assert "RELB" in right and "RMELB" in right and "RWRA" in right and "LELB" not in right and "LWRA" not in right
+    assert (
+        "RELB" in right
+        and "RMELB" in right
+        and "RWRA" in right
+        and "LELB" not in right
+        and "LWRA" not in right
+    )
     assert set(right) | {"LWRA", "LELB"} <= set(gaps.source_markers(mp, None))  # auto: both sides
 
 
@@ -156,11 +188,21 @@ def test_cache_folder(tmp_path):
     assert _cache.cache_dir({}) == Path("~").expanduser() / ".cache" / "jaxthrow" / "jax"
     env = {k: v for k, v in os.environ.items() if k != "JAXTHROW_CACHE_DIR"}
     code = "import jax, jaxthrow; print(jax.config.jax_compilation_cache_dir)"
-    out = subprocess.run([sys.executable, "-c", code], env={**env, "XDG_CACHE_HOME": str(tmp_path)},
-                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**env, "XDG_CACHE_HOME": str(tmp_path)},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert out.strip() == str(tmp_path / "jaxthrow" / "jax") and (tmp_path / "jaxthrow" / "jax").is_dir()
-    out = subprocess.run([sys.executable, "-c", code], env={**env, "JAXTHROW_CACHE_DIR": "off"},
-                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**env, "JAXTHROW_CACHE_DIR": "off"},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert out.strip() == "None"
     # conftest: the suite never writes the user's cache (it makes a fresh folder of its own, unless told one)
     assert Path(os.environ["JAXTHROW_CACHE_DIR"]).expanduser() != _cache.cache_dir(env)
@@ -189,8 +231,10 @@ def test_batch_metadata_without_a_row_fails_that_trial(tmp_path):
     table.write_text(OBP)
     rc, _, err = _run(["batch", folder, "--out", tmp_path / "out", "--metadata", table, "--no-figures"])
     assert rc == 1
-    assert f"FAILED unlisted.c3d: {folder / 'unlisted.c3d'}: no row in the metadata table {table} (column " \
-           "'filename_new' has neither 'unlisted.c3d' nor 'unlisted')" in err.splitlines()  # fmt: skip
+    assert (
+        f"FAILED unlisted.c3d: {folder / 'unlisted.c3d'}: no row in the metadata table {table} (column "
+        "'filename_new' has neither 'unlisted.c3d' nor 'unlisted')" in err.splitlines()
+    )
     rc, _, err = _run(["batch", folder, "--out", tmp_path / "o2", "--metadata", tmp_path / "none.csv"])
     assert rc == 2 and err == f"jaxthrow: error: {tmp_path / 'none.csv'}: no such metadata table\n"
 
@@ -204,8 +248,18 @@ def test_batch_resumes_after_a_kill(tmp_path):
     for p in bundled_trials():
         shutil.copy(p, folder)
     env = {**os.environ, "JAXTHROW_CACHE_DIR": str(tmp_path / "cache")}
-    cmd = [sys.executable, "-m", "jaxthrow.cli", "batch", str(folder), "--out", str(out), "--no-figures",
-           "--chunk", "1"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "jaxthrow.cli",
+        "batch",
+        str(folder),
+        "--out",
+        str(out),
+        "--no-figures",
+        "--chunk",
+        "1",
+    ]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 600
     while not list((out / "trials").glob("*.c3d/results.nc")) and time.monotonic() < deadline:
@@ -215,7 +269,8 @@ def test_batch_resumes_after_a_kill(tmp_path):
     proc.wait()
     first = sorted(p.parent.name for p in (out / "trials").glob("*.c3d/results.nc"))
     assert 1 <= len(first) < 3
-    if (out / "summary.csv").exists():  # a kill between a trial's folder and the summary leaves the older summary
+    # a kill between a trial's folder and the summary leaves the older summary
+    if (out / "summary.csv").exists():
         with open(out / "summary.csv", newline="") as f:
             rows = list(csv.DictReader(f))  # complete rows, never a truncated file
         assert len(rows) <= len(first) and all(r["trial"] and r["shoulder_ir_moment_peak_Nm"] for r in rows)
@@ -224,7 +279,9 @@ def test_batch_resumes_after_a_kill(tmp_path):
     assert f"{len(first)} of 3 trials were done before" in done.stdout
     with open(out / "summary.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert sorted(r["trial"] for r in rows) == sorted(metadata.bundled().find(p).trial for p in bundled_trials())
+    assert sorted(r["trial"] for r in rows) == sorted(
+        metadata.bundled().find(p).trial for p in bundled_trials()
+    )
     again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "3 of 3 trials were done before" in again.stdout
     force = _run(["batch", folder, "--out", out, "--config", "driveline", "--no-figures"])

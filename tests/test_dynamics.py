@@ -69,7 +69,11 @@ class PinView:
 
 def states(rng, nq, n):
     for _ in range(n):
-        yield (rng.uniform(-np.pi, np.pi, nq), rng.normal(scale=3.0, size=nq), rng.normal(scale=20.0, size=nq))
+        yield (
+            rng.uniform(-np.pi, np.pi, nq),
+            rng.normal(scale=3.0, size=nq),
+            rng.normal(scale=20.0, size=nq),
+        )
 
 
 def models(rng, n_trees=N_TREES):
@@ -84,10 +88,16 @@ def _everything(model, q, qd, qdd, f):
     V, g = jt.bias_terms(model, q, qd)
     loads = jt.joint_loads(model, q, qd, qdd)
     return dict(
-        tau=tau, M=jt.crba(model, q), V=V, g=g, loads=jnp.concatenate([loads.force, loads.moment], 1),
-        fext=jt.rnea(model, q, qd, qdd, f_ext=f), fd=jt.forward_dynamics(model, q, qd, tau),
-        k=jt.forward_kinematics(model, q, qd, qdd), x=jt.marker_positions(model, q),
-    )  # fmt: skip
+        tau=tau,
+        M=jt.crba(model, q),
+        V=V,
+        g=g,
+        loads=jnp.concatenate([loads.force, loads.moment], 1),
+        fext=jt.rnea(model, q, qd, qdd, f_ext=f),
+        fd=jt.forward_dynamics(model, q, qd, tau),
+        k=jt.forward_kinematics(model, q, qd, qdd),
+        x=jt.marker_positions(model, q),
+    )
 
 
 def everything(model):
@@ -112,7 +122,7 @@ def test_against_pinocchio_more_trees():
 
 def _against_pinocchio(rng, named_models):
     worst = dict(tau=0.0, M=0.0, V=0.0, g=0.0, fext=0.0, aba=0.0, loads=0.0)
-    for name, model in named_models:
+    for _, model in named_models:
         P = pin_model(model)
         nq = model.nq
         Q, Qd, Qdd = (np.stack(x) for x in zip(*states(rng, nq, N_STATES)))
@@ -120,7 +130,7 @@ def _against_pinocchio(rng, named_models):
         out = {k: np.asarray(v) for k, v in everything(model)(Q, Qd, Qdd, F).items() if k != "k"}
         for s in range(N_STATES):
             q, qd, qdd, f = Q[s], Qd[s], Qdd[s], F[s]
-            err = lambda key, ref: max(worst[key], np.abs(out[key][s] - ref).max())  # noqa: E731
+            err = lambda key, ref, out=out, s=s: max(worst[key], np.abs(out[key][s] - ref).max())
             worst["tau"] = err("tau", P.rnea(q, qd, qdd))
             worst["loads"] = err("loads", [np.r_[P.pd.f[j].linear, P.pd.f[j].angular] for j in P.jid])
             worst["M"] = err("M", P.mass_matrix(q))
@@ -143,7 +153,7 @@ def _against_pinocchio(rng, named_models):
 
 def test_kinematics_against_pinocchio(rng):
     """Poses, body spatial velocities/accelerations, named points and Jacobians."""
-    for name, model in list(models(rng))[:5]:
+    for _, model in list(models(rng))[:5]:
         P = pin_model(model)
         pm, pd = P.pm, P.pd
         for q, qd, qdd in states(rng, model.nq, 3):
@@ -175,7 +185,7 @@ def test_kinematics_against_pinocchio(rng):
 
 def test_mjcf_matches_mujoco(rng):
     mujoco = pytest.importorskip("mujoco")
-    for name, model in list(models(rng))[:4]:
+    for _, model in list(models(rng))[:4]:
         mm = mujoco.MjModel.from_xml_string(jt.to_mjcf(model))
         md = mujoco.MjData(mm)
         assert [mm.joint(i).name for i in range(mm.njnt)] == list(model.dof_names)
@@ -194,10 +204,15 @@ def test_mjcf_matches_mujoco(rng):
 
 def test_mass_matrix_identities(rng):
     """M is symmetric positive definite; column i is rnea(q, 0, e_i) - rnea(q, 0, 0) without gravity."""
-    for name, model in list(models(rng))[:4]:
+    for _, model in list(models(rng))[:4]:
         nq = model.nq
         zero = jnp.zeros(nq)
-        cols = jax.jit(jax.vmap(lambda q, e: jt.rnea(model, q, zero, e, gravity=False), in_axes=(None, 0)))
+        cols = jax.jit(
+            jax.vmap(
+                lambda q, e, model=model, zero=zero: jt.rnea(model, q, zero, e, gravity=False),
+                in_axes=(None, 0),
+            )
+        )
         for q, _, _ in states(rng, nq, 5):
             M = np.asarray(jt.crba(model, q))
             np.testing.assert_array_equal(M, M.T)
@@ -213,7 +228,9 @@ def test_seed_convention(rng):
     run = everything(model)
     out = run(Q, Qd, Qdd, np.zeros((N_STATES, 13, 6)))
     zero = run(Q, Qd, 0 * Qdd, np.zeros((N_STATES, 13, 6)))
-    np.testing.assert_allclose(jnp.einsum("sij,sj->si", out["M"], Qdd), out["tau"] + out["V"] + out["g"], atol=1e-9)
+    np.testing.assert_allclose(
+        jnp.einsum("sij,sj->si", out["M"], Qdd), out["tau"] + out["V"] + out["g"], atol=1e-9
+    )
     np.testing.assert_allclose(zero["tau"], -out["V"] - out["g"], atol=1e-10)
 
 
@@ -231,23 +248,30 @@ def _with_root(model, rng):
     joints = root + [
         J(n, "rx" if p < 0 else model.dof_names[p], t, a, x, R)
         for n, p, t, a, x, R in zip(
-            model.dof_names, model.parents, model.joint_types, np.asarray(model.joint_axis),
-            np.asarray(model.joint_position), np.asarray(model.joint_rotation),
+            model.dof_names,
+            model.parents,
+            model.joint_types,
+            np.asarray(model.joint_axis),
+            np.asarray(model.joint_position),
+            np.asarray(model.joint_rotation),
         )
-    ]  # fmt: skip
+    ]
     segs = [
         jt.Segment(n, model.dof_names[b], m, c, I)
         for n, b, m, c, I in zip(
-            model.segment_names, model.segment_body, np.asarray(model.segment_mass),
-            np.asarray(model.segment_com), np.asarray(model.segment_inertia),
+            model.segment_names,
+            model.segment_body,
+            np.asarray(model.segment_mass),
+            np.asarray(model.segment_com),
+            np.asarray(model.segment_inertia),
         )
-    ]  # fmt: skip
+    ]
     return jt.Model.build(joints, segs, gravity=np.asarray(model.gravity))
 
 
 def test_prescribed_base_motion(rng):
     """RNEA on a moving base equals RNEA of the tree with its base made six explicit joints."""
-    for name, model in list(models(rng))[:4]:
+    for _, model in list(models(rng))[:4]:
         big = _with_root(model, rng)
         P = pin_model(big)
         nq = model.nq
@@ -270,12 +294,22 @@ def test_prescribed_base_motion(rng):
 
 def _with_points(big, model):
     return jt.Model.build(
-        [jt.Joint(n, None if p < 0 else big.dof_names[p], t, a, x, R) for n, p, t, a, x, R in zip(
-            big.dof_names, big.parents, big.joint_types, np.asarray(big.joint_axis),
-            np.asarray(big.joint_position), np.asarray(big.joint_rotation))],
-        points=[jt.Point(n, model.dof_names[b], o) for n, b, o in zip(
-            model.marker_names, model.marker_body, np.asarray(model.marker_offset))],
-    )  # fmt: skip
+        [
+            jt.Joint(n, None if p < 0 else big.dof_names[p], t, a, x, R)
+            for n, p, t, a, x, R in zip(
+                big.dof_names,
+                big.parents,
+                big.joint_types,
+                np.asarray(big.joint_axis),
+                np.asarray(big.joint_position),
+                np.asarray(big.joint_rotation),
+            )
+        ],
+        points=[
+            jt.Point(n, model.dof_names[b], o)
+            for n, b, o in zip(model.marker_names, model.marker_body, np.asarray(model.marker_offset))
+        ],
+    )
 
 
 def test_joint_loads_frames(rng):
@@ -320,7 +354,7 @@ def test_energy_conservation():
     qd0 = np.array([0.5, 0.2, -0.3, 2.0, -1.5, 6.0, 8.0, 4.0, 20.0, -15.0, 10.0, 12.0, 5.0])
     dt, n = 1e-4, 10_000
     zero = jnp.zeros(13)
-    f = lambda x: jnp.concatenate([x[13:], jt.forward_dynamics(model, x[:13], x[13:], zero)])  # noqa: E731
+    f = lambda x: jnp.concatenate([x[13:], jt.forward_dynamics(model, x[:13], x[13:], zero)])
 
     a = jnp.array([0.0, 0.5, 0.5, 1.0]) * dt
     b = jnp.array([1.0, 2.0, 2.0, 1.0]) * dt / 6
@@ -358,18 +392,19 @@ def test_gradients(rng):
     """check_grads (forward and reverse) of RNEA in q, qd, qdd, segment masses and lengths."""
     model = jt.models.hirashima2008()
     q, qd, qdd = (jnp.asarray(x) for x in jt.models.sample_state(model))
-    f = lambda q, qd, qdd: jt.rnea(model, q, qd, qdd)  # noqa: E731
+    f = lambda q, qd, qdd: jt.rnea(model, q, qd, qdd)
     check_grads(f, (q, qd, qdd), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-6)
     L, m = jnp.array([0.30, 0.27]), model.segment_mass
-    g = lambda L, m: jt.rnea(_length_model(L, m), q, qd, qdd)  # noqa: E731
+    g = lambda L, m: jt.rnea(_length_model(L, m), q, qd, qdd)
     check_grads(g, (L, m), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-6)
     # Also the mass matrix and the marker positions in lengths, and a random tree's axes and offsets.
     check_grads(lambda L, m: jt.crba(_length_model(L, m), q), (L, m), order=1, modes=("rev",))
     tree = random_tree(rng, 6)
     qt = rng.normal(size=6)
-    unit = lambda a: a / jnp.linalg.norm(a, axis=1, keepdims=True)  # noqa: E731  (axes are unit vectors)
-    h = lambda a, o: jt.rnea(eqx_replace(tree, joint_axis=unit(a), marker_offset=o), qt, qt, qt) + jnp.sum(  # noqa: E731
-        jt.marker_positions(eqx_replace(tree, joint_axis=unit(a), marker_offset=o), qt)
+    unit = lambda a: a / jnp.linalg.norm(a, axis=1, keepdims=True)
+    h = lambda a, o: (
+        jt.rnea(eqx_replace(tree, joint_axis=unit(a), marker_offset=o), qt, qt, qt)
+        + jnp.sum(jt.marker_positions(eqx_replace(tree, joint_axis=unit(a), marker_offset=o), qt))
     )
     check_grads(h, (tree.joint_axis, tree.marker_offset), order=1, modes=("fwd", "rev"))
 
@@ -398,7 +433,9 @@ def test_mass_matrix_solve(rng):
         X = np.asarray(jax.jit(jt.mass_matrix_solve)(model, q, B))
         np.testing.assert_allclose(X, np.linalg.solve(M, B), rtol=1e-9, atol=1e-9 * np.abs(X).max())
         np.testing.assert_allclose(jax.jit(jt.mass_matrix_solve)(model, q, B[:, 1]), X[:, 1], rtol=1e-12)
-    with pytest.raises(ValueError, match=r"mass_matrix_solve: argument 'rhs' has shape \(12, 2\), expected \(13,\)"):
+    with pytest.raises(
+        ValueError, match=r"mass_matrix_solve: argument 'rhs' has shape \(12, 2\), expected \(13,\)"
+    ):
         jt.mass_matrix_solve(jt.models.hirashima2008(), np.zeros(13), np.zeros((12, 2)))
 
 
@@ -513,9 +550,21 @@ def test_bad_input_shapes():
         ([jt.Joint("a", None), jt.Joint("a", None)], [], "duplicate joint name"),
         ([jt.Joint("a", None)], [jt.Segment("s", "a", -1.0)], "segment 's': mass -1.0"),
         ([jt.Joint("a", None)], [jt.Segment("s", "b", 1.0)], "segment 's': unknown body 'b'"),
-        ([jt.Joint("a", None)], [jt.Segment("s", "a", 1.0, inertia=[[1, 0.1, 0], [0, 1, 0], [0, 0, 1]])], "not symmetric"),
-        ([jt.Joint("a", None)], [jt.Segment("s", "a", 1.0, inertia=np.diag([1.0, -1.0, 1.0]))], "not positive semi-definite"),
-        ([jt.Joint("a", None)], [jt.Segment("s", "a", 1.0, inertia=np.diag([1.0, 1.0, 3.0]))], "triangle inequality"),
+        (
+            [jt.Joint("a", None)],
+            [jt.Segment("s", "a", 1.0, inertia=[[1, 0.1, 0], [0, 1, 0], [0, 0, 1]])],
+            "not symmetric",
+        ),
+        (
+            [jt.Joint("a", None)],
+            [jt.Segment("s", "a", 1.0, inertia=np.diag([1.0, -1.0, 1.0]))],
+            "not positive semi-definite",
+        ),
+        (
+            [jt.Joint("a", None)],
+            [jt.Segment("s", "a", 1.0, inertia=np.diag([1.0, 1.0, 3.0]))],
+            "triangle inequality",
+        ),
         ([jt.Joint("a", None, position=(0, np.nan, 0))], [], "joint 'a' position: contains NaN"),
     ],
 )

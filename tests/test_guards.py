@@ -84,8 +84,12 @@ def test_structure_checked_once_as_a_flag(rng):
     assert callbacks(jax.vmap(f), stacked) == []
     (tau, _), flags = jax.jit(jax.vmap(f))(stacked)
     assert flags.failed() is None
-    np.testing.assert_allclose(tau, jax.vmap(lambda m: jt.rnea(release_ball(m, qd[0] > 0), q, qd, qdd))(stacked),
-                               rtol=1e-12, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        tau,
+        jax.vmap(lambda m: jt.rnea(release_ball(m, qd[0] > 0), q, qd, qdd))(stacked),
+        rtol=1e-12,
+        atol=1e-12,
+    )
     tilted = eqx.tree_at(lambda m: m.joint_axis, base, base.joint_axis.at[5].set(jnp.array([0.0, 0.6, 0.8])))
     (tau, _), flags = jax.jit(f)(tilted)
     with pytest.raises(

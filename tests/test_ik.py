@@ -1,4 +1,7 @@
-"""Inverse kinematics on the synthetic pitch: exact recovery, noise, continuity, vmap, implicit gradients."""
+"""Inverse kinematics on the synthetic pitch: exact recovery, noise, continuity, vmap, implicit gradients; the
+analytic start pose, a start 1 cm off, and the Tait-Bryan angles."""
+
+import itertools
 
 import jax
 import jax.numpy as jnp
@@ -6,8 +9,9 @@ import numpy as np
 import pytest
 
 from jaxthrow import synthetic
-from jaxthrow.ik import inverse_kinematics
+from jaxthrow.ik import initial_pose, inverse_kinematics, tait_bryan
 from jaxthrow.kinematics import marker_positions
+from jaxthrow.models import hirashima2008, sample_state
 
 RATE = 200.0
 ARM = ("shoulder_FE", "shoulder_ED", "shoulder_IE", "elbow_EF", "elbow_PS", "wrist_FE", "wrist_UR")
@@ -140,3 +144,35 @@ def test_bad_inputs(pitch, noisy):
         jax.vmap(lambda x: inverse_kinematics(model, x))(jnp.stack([X, X]))
     with pytest.raises(Exception, match="markers contain NaN"):
         inverse_kinematics(model, np.where(np.arange(len(X))[:, None, None] == 5, np.nan, X))
+
+
+def test_initial_pose_inverts_marker_positions():
+    model = hirashima2008()
+    q = sample_state(model)[0]
+    x = np.asarray(marker_positions(model, q))
+    np.testing.assert_allclose(initial_pose(model, dict(zip(model.marker_names, x))), q, atol=1e-9)
+
+
+def test_fit_recovers_known_poses_from_a_start_1cm_off():
+    model = hirashima2008()
+    q = sample_state(model)[0]
+    Q = q + np.linspace(0.0, 0.05, 5)[:, None]
+    X = np.stack([np.asarray(marker_positions(model, qi)) for qi in Q])
+    q0 = initial_pose(model, dict(zip(model.marker_names, X[0] + 0.01)))
+    res = inverse_kinematics(model, X, q0=q0)
+    assert bool(res.converged.all()) and float(res.residual_mm.max()) < 1e-6
+    np.testing.assert_allclose(res.q, Q, atol=1e-8)
+
+
+def test_tait_bryan_round_trip(rng):
+    def R(axis, a):
+        c, s = np.cos(a), np.sin(a)
+        j, k = (axis + 1) % 3, (axis + 2) % 3
+        M = np.eye(3)
+        M[j, j], M[j, k], M[k, j], M[k, k] = c, -s, s, c
+        return M
+
+    for axes in itertools.permutations(range(3)):
+        a = rng.uniform(-3.0, 3.0, 3) * np.array([1.0, 0.5, 1.0])
+        M = R(axes[0], a[0]) @ R(axes[1], a[1]) @ R(axes[2], a[2])
+        np.testing.assert_allclose(tait_bryan(M, axes), a, atol=1e-12)

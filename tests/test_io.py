@@ -11,8 +11,24 @@ from jaxthrow.io import Gap, bundled_trials, read_c3d
 from jaxthrow.mapping import map_markers, throwing_side
 from jaxthrow.models import HIRASHIMA_MARKERS, hirashima2008_from_markers
 
-NEEDED = ("C7", "CLAV", "STRN", "T10", "RSHO", "LSHO", "RELB", "RMELB", "RWRA", "RWRB", "RFIN",
-          "LELB", "LMELB", "LWRA", "LWRB", "LFIN")  # fmt: skip
+NEEDED = (
+    "C7",
+    "CLAV",
+    "STRN",
+    "T10",
+    "RSHO",
+    "LSHO",
+    "RELB",
+    "RMELB",
+    "RWRA",
+    "RWRB",
+    "RFIN",
+    "LELB",
+    "LMELB",
+    "LWRA",
+    "LWRB",
+    "LFIN",
+)
 LEFT_HANDED = "001002_003132_72_216_001_FF_924.c3d"
 
 
@@ -48,8 +64,11 @@ def _rewrite(src, dst, units="mm", scale=1e3, prefix="Skeleton_001_", zero=None)
 
 def test_bundled_trials_load(trials):
     assert sorted(trials) == sorted(p.name for p in bundled_trials()) and len(trials) == 3
-    masses = {"000002_003034_73_207_002_FF_809.c3d": 93.8952, "000874_001562_73_211_003_FF_918.c3d": 95.7096,
-              LEFT_HANDED: 97.9776}  # fmt: skip
+    masses = {
+        "000002_003034_73_207_002_FF_809.c3d": 93.8952,
+        "000874_001562_73_211_003_FF_918.c3d": 95.7096,
+        LEFT_HANDED: 97.9776,
+    }
     for name, t in trials.items():
         assert t.rate == 360.0 and t.units == "m" and t.notes == ()
         assert t.markers.shape == (t.n_frames, len(t.labels), 3) and t.n_frames > 500
@@ -109,7 +128,7 @@ def test_mapping_gives_plausible_segments_and_handedness(trials):
         assert set(vm.markers) == set(HIRASHIMA_MARKERS)
         x = vm.markers
         wc = 0.5 * (x["WR-R"] + x["WR-U"])
-        med = lambda a, b: np.median(np.linalg.norm(a - b, axis=1))  # noqa: E731
+        med = lambda a, b: np.median(np.linalg.norm(a - b, axis=1))
         assert 0.25 < med(x["SHO"], x["ELB"]) < 0.36
         assert 0.22 < med(x["ELB"], wc) < 0.32
         assert 0.05 < med(wc, x["MP"]) < 0.12

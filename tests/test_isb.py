@@ -40,12 +40,14 @@ def test_yxy_recomposes(rng):
 def test_yxy_closed_form(rng):
     a, g = rng.uniform(-np.pi, np.pi, (2, 100))
     b = rng.uniform(0.05, np.pi - 0.05, 100)
-    np.testing.assert_allclose(jnp.stack(isb.euler_yxy(isb.rot_yxy(a, b, g))), np.stack([a, b, g]), atol=1e-12)
+    np.testing.assert_allclose(
+        jnp.stack(isb.euler_yxy(isb.rot_yxy(a, b, g))), np.stack([a, b, g]), atol=1e-12
+    )
     # 90 deg about X: y -> z, z -> -y
     Rx = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
     np.testing.assert_allclose(jnp.stack(isb.euler_yxy(Rx)), [0, np.pi / 2, 0], atol=1e-12)
     # 30 deg about Y, then 60 about X, then -45 about Y
-    Ry = lambda q: np.array([[np.cos(q), 0, np.sin(q)], [0, 1, 0], [-np.sin(q), 0, np.cos(q)]])  # noqa: E731
+    Ry = lambda q: np.array([[np.cos(q), 0, np.sin(q)], [0, 1, 0], [-np.sin(q), 0, np.cos(q)]])
     Rx60 = np.array([[1, 0, 0], [0, 0.5, -np.sqrt(3) / 2], [0, np.sqrt(3) / 2, 0.5]])
     R = Ry(np.pi / 6) @ Rx60 @ Ry(-np.pi / 4)
     np.testing.assert_allclose(jnp.stack(isb.euler_yxy(R)), [np.pi / 6, np.pi / 3, -np.pi / 4], atol=1e-12)
@@ -60,8 +62,8 @@ def test_unwrap_passes_180():
 def test_1031_2_elevation_from_landmarks():
     """shoulder_angle_y = angle between the humerus (elbow_jc -> shoulder_jc) and thorax (dist -> prox) long axes."""
     L, A = _csv("fullsig_1031_2_landmarks.csv"), _csv("fullsig_1031_2_joint_angles.csv")
-    P = lambda n: np.stack([L[n + "_x"], L[n + "_y"], L[n + "_z"]], axis=-1)  # noqa: E731
-    unit = lambda v: v / np.linalg.norm(v, axis=-1, keepdims=True)  # noqa: E731
+    P = lambda n: np.stack([L[n + "_x"], L[n + "_y"], L[n + "_z"]], axis=-1)
+    unit = lambda v: v / np.linalg.norm(v, axis=-1, keepdims=True)
     th, hu = unit(P("thorax_prox") - P("thorax_dist")), unit(P("shoulder_jc") - P("elbow_jc"))
     y = np.degrees(np.arccos(np.sum(th * hu, axis=-1)))
     err = np.abs(y - A["shoulder_angle_y"])
@@ -101,11 +103,13 @@ def pitches():
 
 
 def test_pitches_against_poi_metrics(pitches):
-    """Ours / Driveline: IR velocity +10.0, +9.7, +7.2 %; elbow extension +10.6, +11.3, +10.2 %; max ER +2.3, +1.9, +4.1 deg."""
+    """Ours / Driveline: IR velocity +10.0, +9.7, +7.2 %; elbow extension +10.6, +11.3, +10.2 %; max ER +2.3,
+    +1.9, +4.1 deg."""
     for key, ang, m, row in pitches:
         ref = [float(row[k]) for k in isb.DrivelineMetrics._fields]
         assert abs(m.max_shoulder_internal_rotational_velo / ref[0] - 1) < 0.105, key
-        assert abs(m.max_elbow_extension_velo / ref[1] - 1) < 0.12, key  # misses the 10 % target: see isb notes
+        # misses the 10 % target: see isb notes
+        assert abs(m.max_elbow_extension_velo / ref[1] - 1) < 0.12, key
         assert abs(m.max_shoulder_external_rotation - ref[2]) < 5.0, key
         assert np.max(np.abs(np.diff(np.asarray(ang.shoulder_angle_z)))) < 30.0, key  # continuous through 180
 

@@ -5,7 +5,7 @@ layer and the ones below, and no two modules import each other (at the top or in
     throwing   bsip, models, _liu_gao, mapping, synthetic, trial, metadata, config
     analysis   signal, ik, _trajectory, calibration, iaa, simulate, isb, gaps, checks, pipeline, sensitivity,
                results (the pipeline's output: labelled arrays, saved and loaded)
-    edges      io, plots, report, batch, cluster, cli, demo, preview
+    edges      io, plots, report, batch, cluster, cli, demo
 
 The imports read from the source (``ast``), so nothing is imported to check them. ``KNOWN`` lists the imports
 that break the rule today, each with why; a new one fails the test, and one that goes away must leave the list.
@@ -16,11 +16,34 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "jaxthrow"
 LAYERS = {
-    "rbd": ("spatial", "model", "kinematics", "dynamics", "_scalar", "_world", "_guards", "_cache", "kane", "export"),
+    "rbd": (
+        "spatial",
+        "model",
+        "kinematics",
+        "dynamics",
+        "_scalar",
+        "_world",
+        "_guards",
+        "_cache",
+        "kane",
+        "export",
+    ),
     "throwing": ("bsip", "models", "_liu_gao", "mapping", "synthetic", "trial", "metadata", "config"),
-    "analysis": ("signal", "ik", "_trajectory", "calibration", "iaa", "simulate", "isb", "gaps", "checks",
-                 "pipeline", "sensitivity", "results"),  # fmt: skip
-    "edges": ("io", "plots", "report", "batch", "cluster", "cli", "demo", "preview"),
+    "analysis": (
+        "signal",
+        "ik",
+        "_trajectory",
+        "calibration",
+        "iaa",
+        "simulate",
+        "isb",
+        "gaps",
+        "checks",
+        "pipeline",
+        "sensitivity",
+        "results",
+    ),
+    "edges": ("io", "plots", "report", "batch", "cluster", "cli", "demo"),
 }
 RANK = {m: i for i, layer in enumerate(LAYERS.values()) for m in layer}
 KNOWN = {
@@ -65,6 +88,11 @@ def test_every_module_has_a_layer():
 
 def test_nothing_imports_upward_or_in_a_cycle():
     graph = _imports()
-    found = {(a, b) for a, deps in graph.items() for b in deps if b in RANK and (RANK[b] > RANK[a] or a in graph[b])}
+    found = {
+        (a, b)
+        for a, deps in graph.items()
+        for b in deps
+        if b in RANK and (RANK[b] > RANK[a] or a in graph[b])
+    }
     assert found - KNOWN == set(), f"new imports against the layers or in a cycle: {sorted(found - KNOWN)}"
     assert KNOWN - found == set(), f"gone, remove from KNOWN: {sorted(KNOWN - found)}"

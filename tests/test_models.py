@@ -52,8 +52,11 @@ def test_ae1992_model_uses_the_regressions():
     m, c, I, _ = _segment(model, "upper_arm")
     assert m == pytest.approx(-0.36785 + 1.15588 * L + 0.02712 * W, rel=1e-12)
     assert c[1] == pytest.approx(-0.529 * L, rel=1e-12)
-    I1, I2, I3 = (-317.679 + 1007.85 * L + 1.85249 * W, -312.14 + 999.691 * L + 1.74277 * W,
-                  -11.1029 - 44.8794 * L + 0.71203 * W)  # fmt: skip
+    I1, I2, I3 = (
+        -317.679 + 1007.85 * L + 1.85249 * W,
+        -312.14 + 999.691 * L + 1.74277 * W,
+        -11.1029 - 44.8794 * L + 0.71203 * W,
+    )
     np.testing.assert_allclose(np.diag(I), np.array([(I1 + I2) / 2, I3, (I1 + I2) / 2]) * 1e-4, rtol=1e-12)
     _, c, _, _ = _segment(model, "hand")
     assert c[1] == pytest.approx(-0.891 * 0.09)
@@ -103,8 +106,15 @@ def test_bad_arguments(kw, message):
         jt.models.hirashima2008(**kw)
 
 
-SUBJECT = {"body_mass": 71.5, "trunk_length": 0.452, "shoulder_offset": 0.173, "upper_arm_length": 0.287,
-               "forearm_length": 0.251, "hand_length": 0.083, "wrist_width": 0.057}  # fmt: skip
+SUBJECT = {
+    "body_mass": 71.5,
+    "trunk_length": 0.452,
+    "shoulder_offset": 0.173,
+    "upper_arm_length": 0.287,
+    "forearm_length": 0.251,
+    "hand_length": 0.083,
+    "wrist_width": 0.057,
+}
 
 
 @pytest.fixture(scope="module")
@@ -155,4 +165,6 @@ def test_release_ball_removes_its_mass_only():
     without = jt.models.hirashima2008(ball_mass=None)
     np.testing.assert_allclose(jt.rnea(released, q, qd, qdd), jt.rnea(without, q, qd, qdd), atol=1e-10)
     assert not np.allclose(jt.rnea(with_ball, q, qd, qdd), jt.rnea(without, q, qd, qdd), atol=1e-3)
-    np.testing.assert_array_equal(jt.models.release_ball(with_ball, False).segment_mass, with_ball.segment_mass)
+    np.testing.assert_array_equal(
+        jt.models.release_ball(with_ball, False).segment_mass, with_ball.segment_mass
+    )

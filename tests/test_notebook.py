@@ -21,9 +21,14 @@ FIGURES = ("residual_analysis", "residuals", "dof_elbow_EF", "joint_torques", "d
 def test_tour_runs(tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg", TOUR_OUT=str(tmp_path))
     done = subprocess.run(
-        [sys.executable, str(NOTEBOOKS / "tour.py")], check=False, cwd=tmp_path, env=env,
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
+        [sys.executable, str(NOTEBOOKS / "tour.py")],
+        check=False,
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-5000:]
     for name in FIGURES:
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000, name

@@ -5,6 +5,8 @@ import csv
 import dataclasses
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -56,7 +58,9 @@ def test_results_identities(exact):
         stop = float(ds.window_end_s[j])
         k = (t >= -0.2 - 1e-9) & (t <= stop + 1e-9)
         direct = np.trapezoid(ia[k, j], t[k], axis=0)
-        np.testing.assert_allclose(ds.contribution.values[j], direct, rtol=1e-9, atol=1e-9 * np.abs(direct).max())
+        np.testing.assert_allclose(
+            ds.contribution.values[j], direct, rtol=1e-9, atol=1e-9 * np.abs(direct).max()
+        )
         dqd = ds.qd.values[k, j][-1] - ds.qd.values[k, j][0]
         assert abs(direct.sum() - dqd) < 1e-3 * max(1.0, np.abs(ds.qd.values[:, j]).max()), dof
         if dof.startswith("trunk_"):  # to its peak speed, else to release
@@ -70,7 +74,8 @@ def test_noise_free_synthetic_pitch(pitch, exact):
     (measured 2.0-6.2 %, wrist_UR 12.7 %: the spline's interpolation of 200 Hz samples is the only error left),
     re-simulation from -150 ms < 0.5 mm at release."""
     ds = exact
-    assert ds.marker_residual_mm.values.max() < 0.5  # mm: the 200 Hz spline bends the rigid segments near release
+    # mm: the 200 Hz spline bends the rigid segments near release
+    assert ds.marker_residual_mm.values.max() < 0.5
     err = _torque_errors(pitch, ds)
     assert err[:-1].max() < 0.10 and err[-1] < 0.13, dict(zip(ARM, err.round(3)))
     assert ds.resimulation_error_mm.values.max() < 0.5
@@ -96,8 +101,11 @@ def test_noisy_synthetic_pitch(pitch, noisy):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the issue's 10 % for every arm DOF with 1 mm noise at 200 Hz is not "
-                   "reached: 6.7-15.6 %, wrist_UR 41 %")
+@pytest.mark.xfail(
+    strict=True,
+    reason="the issue's 10 % for every arm DOF with 1 mm noise at 200 Hz is not "
+    "reached: 6.7-15.6 %, wrist_UR 41 %",
+)
 def test_noisy_synthetic_pitch_issue_bar(pitch, noisy):
     assert _torque_errors(pitch, noisy).max() < 0.10
 
@@ -108,7 +116,9 @@ def test_release_detection(pitch):
     cfg = SYNTH.replace(method="peak_speed", offset_s=0.0, cutoff_hz=90.0)
     got = pipeline.prepare(trial, cfg).release_time_s
     t = np.asarray(pitch.t)
-    speed = np.linalg.norm(np.gradient(np.asarray(synthetic._markers(pitch.model, pitch.q))[:, -1], t, axis=0), axis=1)
+    speed = np.linalg.norm(
+        np.gradient(np.asarray(synthetic._markers(pitch.model, pitch.q))[:, -1], t, axis=0), axis=1
+    )
     true_peak = t[np.argmax(speed)] - t[0]
     assert abs(got - true_peak) < 1.5e-3  # s
     later = pipeline.prepare(trial, cfg.replace(offset_s=0.007)).release_time_s
@@ -143,8 +153,10 @@ _METRICS = {  # summary column: Driveline's poi_metrics column
 def _errors(results):
     """Relative errors (%) against Driveline's Visual3D values, per summary column, per trial."""
     ref = _reference()
-    return {k: np.array([100 * (row[k] / float(ref[row["trial"]][v]) - 1) for row in results.summary])
-            for k, v in _METRICS.items()}  # fmt: skip
+    return {
+        k: np.array([100 * (row[k] / float(ref[row["trial"]][v]) - 1) for row in results.summary])
+        for k, v in _METRICS.items()
+    }
 
 
 def test_real_pitches_default_configuration(real):
@@ -157,7 +169,8 @@ def test_real_pitches_default_configuration(real):
     assert abs(np.median(e["elbow_extension_velocity_peak_deg_s"])) <= 10.0, e
     assert abs(np.median(e["elbow_varus_moment_peak_Nm"])) <= 20.0, e
     assert abs(np.median(e["shoulder_ir_moment_peak_Nm"])) <= 20.0, e
-    assert np.all(np.abs(e["shoulder_ir_velocity_peak_deg_s"]) < 25.0), e  # the virtual markers gave +40..55 %
+    # the virtual markers gave +40..55 %
+    assert np.all(np.abs(e["shoulder_ir_velocity_peak_deg_s"]) < 25.0), e
     for ds, row in zip(r.datasets, r.summary):
         assert ds.attrs["ik_markers"] == "lab" and ds.ik_converged.values.all()
         assert ds.resimulation_error_mm.values.max() < 0.5
@@ -167,8 +180,11 @@ def test_real_pitches_default_configuration(real):
 
 def _rms(ds):
     r = ds.marker_residual_mm.values
-    return {str(m): float(np.sqrt(np.mean(r[:, k] ** 2))) for k, m in enumerate(ds.marker.values)
-            if ds.marker_weight.values[k] > 0}  # fmt: skip
+    return {
+        str(m): float(np.sqrt(np.mean(r[:, k] ** 2)))
+        for k, m in enumerate(ds.marker.values)
+        if ds.marker_weight.values[k] > 0
+    }
 
 
 def test_real_pitches_marker_fit(real):
@@ -180,9 +196,12 @@ def test_real_pitches_marker_fit(real):
         assert max(rms[m] for m in ("C7", "CLAV", "STRN")) <= 15.0, rms
 
 
-@pytest.mark.xfail(strict=True, reason="not reached: the epicondyles 7-13 mm, the forearm marker 9-11 mm, the "
-                   "upper-arm marker 26-35 mm, T10 15-17 mm and the acromions 29-48 mm RMS: the model's shoulder "
-                   "centre is fixed in a rigid trunk, while the scapula carries the real one several cm")
+@pytest.mark.xfail(
+    strict=True,
+    reason="not reached: the epicondyles 7-13 mm, the forearm marker 9-11 mm, the "
+    "upper-arm marker 26-35 mm, T10 15-17 mm and the acromions 29-48 mm RMS: the model's shoulder "
+    "centre is fixed in a rigid trunk, while the scapula carries the real one several cm",
+)
 def test_real_pitches_marker_fit_issue_bars(real):
     for ds in real["default"].datasets:
         rms = _rms(ds)
@@ -251,7 +270,9 @@ def test_bad_trials_are_refused(pitch):
     # analysis window refused naming the marker and frames, one outside it cut off
     release = float(trial.metadata["release_time_s"])
     r = round(release * 200)
-    filled = pipeline.prepare(synthetic.sample_markers(pitch, rate=200.0, gaps=[("ELB", r - 20, r - 16)]), SYNTH)
+    filled = pipeline.prepare(
+        synthetic.sample_markers(pitch, rate=200.0, gaps=[("ELB", r - 20, r - 16)]), SYNTH
+    )
     assert filled.filled_gaps == (jt.io.Gap("ELB", r - 20, r - 16),)
     assert filled.release_time_s == pytest.approx(release)
     assert any("ELB frames" in n and "cubic spline" in n for n in filled.trial.notes)
@@ -268,9 +289,12 @@ def test_bad_trials_are_refused(pitch):
     # ik.method = "trajectory" fits 40 ms more on either side of the window: a trial that ends 20 ms after the
     # window (70 ms after release) is refused, naming the margin
     end = round((release + 0.07) * 200)
-    with pytest.raises(ValueError, match=r"ms around release at .* and 40 ms either side for ik.method = 'traj"):
-        pipeline.prepare(dataclasses.replace(trial, markers=trial.markers[:end]),
-                         SYNTH.replace(ik_method="trajectory"))  # fmt: skip
+    with pytest.raises(
+        ValueError, match=r"ms around release at .* and 40 ms either side for ik.method = 'traj"
+    ):
+        pipeline.prepare(
+            dataclasses.replace(trial, markers=trial.markers[:end]), SYNTH.replace(ik_method="trajectory")
+        )
     r = jt.analyze_many([trial, short], SYNTH.replace(cutoff_hz=90.0))
     assert len(r.datasets) == 1 and list(r.failures) == [str(short.path)]
 
@@ -289,5 +313,48 @@ def test_results_save_and_load(exact, tmp_path):
     with open(tmp_path / "summary.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 1 and set(jt.results.SUMMARY_COLUMNS) <= set(rows[0])
-    assert float(rows[0]["shoulder_ir_velocity_peak_deg_s"]) == pytest.approx(r.summary[0]["shoulder_ir_velocity_peak_deg_s"], rel=1e-5)
+    assert float(rows[0]["shoulder_ir_velocity_peak_deg_s"]) == pytest.approx(
+        r.summary[0]["shoulder_ir_velocity_peak_deg_s"], rel=1e-5
+    )
     assert Path(tmp_path / "config.toml").read_text() == SYNTH.to_toml()
+
+
+def test_clinical_moments_static_signs_and_the_ir_moment_is_tau_ie():
+    """Both models (the 13-DOF and the 7-DOF arm on its trunk, ``CLINICAL_DOFS[7]``) with the arm abducted 90 deg,
+    at rest in gravity ``-g Z``, elbow straight or flexed 90 deg (forearm forward). The elbow's moment on the
+    forearm, hand and ball is ``M = g sum m (r_y, -r_x, 0)`` (``r`` from the elbow): straight, the varus axis is +X
+    and ``varus = g sum m r_y``; flexed, the varus and internal-rotation axes are both +Y and ``r_x`` is the
+    straight arm's ``-r_y``. So all three are ``g sum m r_y`` of the straight arm (< 0: valgus, external
+    rotation). In motion, the 13-DOF internal-rotation moment is the generalized force of ``shoulder_IE`` (the
+    shoulder's axes meet at its centre; IE's is the upper arm's long axis)."""
+    m13 = jt.models.hirashima2008()
+    L = m13.joint_position[m13.dof_index("wrist_FE")]
+    r_y = {
+        "forearm": m13.segment_com[m13.segment_index("forearm")][1],
+        "hand": (L + m13.segment_com[m13.segment_index("hand")])[1],
+        "ball": (L + m13.segment_com[m13.segment_index("ball")])[1],
+    }
+    expected = 9.80665 * sum(m13.segment_mass[m13.segment_index(s)] * r for s, r in r_y.items())
+
+    @jax.jit
+    def moments(q13, q7):
+        z13, z7 = np.zeros(13), np.zeros(7)
+        arm, base = jt.models.liu_gao_from_hirashima(m13, q13, z13, z13)
+        return jnp.stack(
+            [
+                jt.clinical_moments(m13, q13, z13, z13),
+                jt.clinical_moments(arm, q7, z7, z7, base, pipeline.CLINICAL_DOFS[7]),
+            ]
+        )
+
+    flexed13, flexed7 = np.zeros(13), np.zeros(7)
+    flexed13[m13.dof_index("elbow_EF")] = flexed7[4] = np.pi / 2
+    straight, flexed = moments(np.zeros(13), np.zeros(7)), moments(flexed13, flexed7)
+    assert float(expected) < -1.0
+    np.testing.assert_allclose(straight[:, 0], expected, rtol=1e-9)  # varus, both models
+    np.testing.assert_allclose(flexed, expected, rtol=1e-9)  # varus and internal rotation, both models
+    q, qd, qdd = jt.models.sample_state(m13)
+    ir = jt.clinical_moments(m13, q, qd, qdd)[1]
+    assert float(ir) == pytest.approx(
+        float(jt.rnea(m13, q, qd, qdd)[m13.dof_index("shoulder_IE")]), rel=1e-10
+    )

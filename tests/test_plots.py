@@ -194,10 +194,15 @@ def test_dof_kinds_come_from_the_results(results):
     from its name: a model whose elbow_PS were prismatic gets m/s and N, in the labels and the figures."""
     assert "dof_type" not in results.coords  # the names' rule: results saved before dof_type existed
     assert plots.is_translation("trunk_FB", results) and not plots.is_translation("elbow_PS", results)
-    kinds = ["prismatic" if d in ("trunk_FB", "trunk_UD", "trunk_RL", "elbow_PS") else "revolute" for d in HIRASHIMA_DOFS]
+    kinds = [
+        "prismatic" if d in ("trunk_FB", "trunk_UD", "trunk_RL", "elbow_PS") else "revolute"
+        for d in HIRASHIMA_DOFS
+    ]
     ds = results.assign_coords(dof_type=("dof", kinds))
     assert plots.is_translation("elbow_PS", ds) and not plots.is_translation("shoulder_IE", ds)
-    assert plots.source_label("elbow_PS", ds) == "F elbow PS" and plots.source_label("elbow_PS") == "τ elbow PS"
+    assert (
+        plots.source_label("elbow_PS", ds) == "F elbow PS" and plots.source_label("elbow_PS") == "τ elbow PS"
+    )
     labels = [ax.get_ylabel() for ax in plots.fig_dof(ds, "elbow_PS").axes]
     assert any("m/s" in y for y in labels) and any("(N)" in y for y in labels), labels
     assert not any("deg" in y for y in labels), labels
@@ -286,7 +291,10 @@ def test_axes_say_which_way_is_positive_and_moments_are_named_anatomically(resul
     assert ax_v.get_ylabel() == "velocity (10$^{3}$ deg/s)\n+ flexion, − extension"
     assert ax_f.get_ylabel().endswith("\n+ flexion, − extension")
     net = float(np.degrees(results["contribution"].sel(dof="elbow_EF").sum()))
-    assert ax_d.get_xlabel() == f"integrated acceleration (deg/s)\n+ flexion, − extension\nnet {net:+.4g} = change in velocity"
+    assert (
+        ax_d.get_xlabel()
+        == f"integrated acceleration (deg/s)\n+ flexion, − extension\nnet {net:+.4g} = change in velocity"
+    )
     fig = plots.fig_joint_torques(results)
     labels = [t.get_text() for ax in fig.get_axes() for t in ax.get_legend().get_texts()]
     assert not any("M_" in s for s in labels)

@@ -44,7 +44,7 @@ def folder(tmp_path_factory):
     (work / "lab.toml").write_text(mapping)
     (work / "analysis.toml").write_text(
         '[markers]\nmapping = "lab.toml"\nhandedness = "right"\n[subject]\nbody_mass_kg = 88.0\n'
-        "[filter]\ncutoff_hz = 20.0\n[ik]\niterations = 20\n"
+        "[filter]\ncutoff_hz = 20.0\n"
     )
     rc, out, err = _run(
         ["analyze", "pitch.csv", "--config", "analysis.toml", "--out", "out", "--no-figures"], work
@@ -63,8 +63,18 @@ def test_the_folder_holds_its_mapping_and_refers_to_it_relatively(folder):
 
 def test_the_config_reproduces_the_summary_from_any_directory(folder, tmp_path):
     work, _ = folder
-    rc, _, err = _run(["analyze", work / "pitch.csv", "--config", work / "out" / "config.toml", "--out", "again",
-                       "--no-figures"], tmp_path)  # fmt: skip
+    rc, _, err = _run(
+        [
+            "analyze",
+            work / "pitch.csv",
+            "--config",
+            work / "out" / "config.toml",
+            "--out",
+            "again",
+            "--no-figures",
+        ],
+        tmp_path,
+    )
     assert rc == 0, err
     first = (work / "out" / "summary.csv").read_text().splitlines()
     again = (tmp_path / "again" / "summary.csv").read_text().splitlines()

@@ -42,8 +42,10 @@ def central(f, h):
 def test_zero_perturbation_is_exact(inputs):
     tau = S.perturb_torques(inputs.t, inputs.tau, np.arange(13), 0.0, 0.0, WIDTH, CENTRE)
     assert jnp.array_equal(tau, inputs.tau)
-    assert jnp.array_equal(S.scale_model(synthetic_pitch().model, S.Factors.ones()).segment_inertia,
-                           synthetic_pitch().model.segment_inertia)  # fmt: skip
+    assert jnp.array_equal(
+        S.scale_model(synthetic_pitch().model, S.Factors.ones()).segment_inertia,
+        synthetic_pitch().model.segment_inertia,
+    )
 
 
 def test_resimulated_speed_matches_pitch(pitch, grads):
@@ -83,15 +85,23 @@ def test_zero_and_asymmetric_entries_vs_fd(pitch, inputs, grads):
     m = pitch.model
     fa, ua = m.segment_index("forearm"), m.segment_index("upper_arm")
     arrays = ("segment_com", "segment_inertia", "joint_position")
-    zero = (jnp.zeros_like(m.segment_com).at[fa, 0].set(0.3).at[ua, 2].set(-0.2),  # 0 in the model
-            jnp.zeros_like(m.segment_inertia).at[fa, 0, 1].set(0.02).at[ua, 2, 0].set(-0.01),  # asymmetric
-            jnp.zeros_like(m.joint_position).at[m.dof_index("wrist_FE"), 2].set(0.4))  # fmt: skip
+    zero = (
+        jnp.zeros_like(m.segment_com).at[fa, 0].set(0.3).at[ua, 2].set(-0.2),  # 0 in the model
+        jnp.zeros_like(m.segment_inertia).at[fa, 0, 1].set(0.02).at[ua, 2, 0].set(-0.01),  # asymmetric
+        jnp.zeros_like(m.joint_position).at[m.dof_index("wrist_FE"), 2].set(0.4),
+    )
     for a, d in zip(arrays[::2], zero[::2]):
         assert jnp.all(getattr(m, a)[jnp.nonzero(d)] == 0)
 
     def f(h):
-        return speed(eqx.tree_at(lambda m: [getattr(m, a) for a in arrays], m,
-                                 [getattr(m, a) + h * d for a, d in zip(arrays, zero)]), inputs)  # fmt: skip
+        return speed(
+            eqx.tree_at(
+                lambda m: [getattr(m, a) for a in arrays],
+                m,
+                [getattr(m, a) + h * d for a, d in zip(arrays, zero)],
+            ),
+            inputs,
+        )
 
     g = sum(float(jnp.sum(getattr(grads, a) * d)) for a, d in zip(arrays, zero))
     assert g == pytest.approx(central(f, 1e-6), rel=1e-6)
@@ -154,8 +164,13 @@ def test_outcome_matches_induced_accelerations(pitch):
 
     t = np.asarray(pitch.t)
     k = int(np.argmin(np.abs(t + 0.01)))
-    out = S.outcome(pitch.model, t[k - 1 : k + 1], pitch.q[k - 1 : k + 1], pitch.qd[k - 1 : k + 1],
-                    pitch.qdd[k - 1 : k + 1])  # fmt: skip
+    out = S.outcome(
+        pitch.model,
+        t[k - 1 : k + 1],
+        pitch.q[k - 1 : k + 1],
+        pitch.qd[k - 1 : k + 1],
+        pitch.qdd[k - 1 : k + 1],
+    )
     ia = jax.vmap(lambda q, qd, tau: induced_accelerations(pitch.model, q, qd, tau))(
         pitch.q[k - 1 : k + 1], pitch.qd[k - 1 : k + 1], pitch.tau[k - 1 : k + 1]
     )

@@ -235,8 +235,11 @@ def test_axis_and_rotation_gradients_vs_fd():
     dR = jnp.array([[0.0, 0.2, 0.0], [-0.1, 0.0, 0.3], [0.0, 0.1, 0.05]])
 
     def speed(x):
-        m = eqx.tree_at(lambda m: (m.joint_axis, m.joint_rotation), model,
-                        (model.joint_axis + x[0] * da, model.joint_rotation + x[1] * dR[None]))  # fmt: skip
+        m = eqx.tree_at(
+            lambda m: (m.joint_axis, m.joint_rotation),
+            model,
+            (model.joint_axis + x[0] * da, model.joint_rotation + x[1] * dR[None]),
+        )
         return _hand_speed(m, resimulate(m, t, tau, ARM_Q0, ARM_QD0, -0.2, 0.0, 1e-3))
 
     g = jax.jit(jax.grad(speed))(jnp.zeros(2))

@@ -11,11 +11,20 @@ from jaxthrow.io import Gap
 # The generalized forces of the three bundled real pitches (jt.analyze_many on jaxthrow/data/driveline/*.c3d,
 # default configuration, -250..+50 ms): the lowest and the highest of the three, per DOF (N, N m).
 REAL_TAU = {
-    "trunk_FB": (-2965, 2391), "trunk_UD": (-1544, 2184), "trunk_RL": (-1856, 2133), "trunk_PA": (-542, 233),
-    "trunk_LM": (-570, 603), "trunk_LR": (-546, 369), "shoulder_FE": (-362, 300), "shoulder_ED": (-265, 349),
-    "shoulder_IE": (-120, 142), "elbow_EF": (-62, 124), "elbow_PS": (-53, 64), "wrist_FE": (-41, 10),
+    "trunk_FB": (-2965, 2391),
+    "trunk_UD": (-1544, 2184),
+    "trunk_RL": (-1856, 2133),
+    "trunk_PA": (-542, 233),
+    "trunk_LM": (-570, 603),
+    "trunk_LR": (-546, 369),
+    "shoulder_FE": (-362, 300),
+    "shoulder_ED": (-265, 349),
+    "shoulder_IE": (-120, 142),
+    "elbow_EF": (-62, 124),
+    "elbow_PS": (-53, 64),
+    "wrist_FE": (-41, 10),
     "wrist_UR": (-21, 10),
-}  # fmt: skip
+}
 
 
 @pytest.fixture(scope="module")

@@ -39,9 +39,9 @@ def test_banded_solve_matches_dense(rng, d):
         for j in range(max(0, k - d), k + 1):
             B[k * n : (k + 1) * n, j * n : (j + 1) * n] = rng.normal(size=(n, n))
     A = B @ B.T + 0.1 * np.eye(T * n)
-    blk = lambda k, c: A[k * n : (k + 1) * n, c * n : (c + 1) * n]  # noqa: E731
+    blk = lambda k, c: A[k * n : (k + 1) * n, c * n : (c + 1) * n]
     diag = np.stack([blk(k, k) for k in range(T)])
-    junk = lambda: rng.normal(size=(n, n))  # noqa: E731
+    junk = lambda: rng.normal(size=(n, n))
     off = np.stack([[blk(k, k - 1 - j) if k > j else junk() for j in range(d)] for k in range(T)])
     np.testing.assert_allclose(_dense(diag, off), A)  # the layout; the entries before column 0 are ignored
     b = rng.normal(size=(T, n))
@@ -99,7 +99,7 @@ def _errors(pitch, t, q, qd, qe):
         100 * (np.abs(qde[w, i]).max() / np.abs(qd[w, i]).max() - 1)
         for i in (pitch.model.dof_index("shoulder_IE"), pitch.model.dof_index("elbow_EF"))
     ]
-    rms = lambda e: np.sqrt(np.mean(np.degrees(e[w, 3:]) ** 2))  # noqa: E731
+    rms = lambda e: np.sqrt(np.mean(np.degrees(e[w, 3:]) ** 2))
     return rms(qe - q), rms(qde - qd), np.abs(peak)
 
 
@@ -131,7 +131,7 @@ def test_fit_beats_per_frame_ik_and_marker_filter(pitch, data):
 def test_vmap_equals_loop_and_checks(pitch, data):
     X, _, _, _, raw = data
     Xs, Q = np.stack([X[100:130], X[110:140]]), np.stack([raw[100:130], raw[110:140]])
-    f = lambda X, q: fit_trajectory(pitch.model, X, 1e6, q, 1 / FS, 1e-6, order=3)  # noqa: E731
+    f = lambda X, q: fit_trajectory(pitch.model, X, 1e6, q, 1 / FS, 1e-6, order=3)
     v = jax.vmap(f)(Xs, Q)
     for i in range(2):
         np.testing.assert_allclose(np.asarray(v.q[i]), np.asarray(f(Xs[i], Q[i]).q), atol=1e-9)

@@ -85,8 +85,10 @@ def test_csv_round_trip(ref, tmp_path, suffix):
 
 def test_gap_cells_become_nan_and_are_reported(ref, tmp_path):
     j = 3 * ref.labels.index("RWRA") + 1  # RWRA y
-    for path in (_write_trc(tmp_path / "gap.trc", ref, cell=(7, j, "")),
-                 _write_csv(tmp_path / "gap.csv", ref, cell=(7, j, "n/a"))):  # fmt: skip
+    for path in (
+        _write_trc(tmp_path / "gap.trc", ref, cell=(7, j, "")),
+        _write_csv(tmp_path / "gap.csv", ref, cell=(7, j, "n/a")),
+    ):
         t = read_trc(path) if path.suffix == ".trc" else read_csv_markers(path)
         assert t.gaps() == (Gap("RWRA", 7, 7),)
         assert np.isnan(t.marker("RWRA")[7]).all() and np.isfinite(np.delete(t.markers, 7, axis=0)).all()

@@ -29,7 +29,14 @@ def random_tree(rng, nq=None, p_prismatic=0.2, p_massless=0.3):
         a = rng.normal(size=3)
         kind = jt.model.PRISMATIC if rng.uniform() < p_prismatic else jt.model.REVOLUTE
         joints.append(
-            jt.Joint(f"j{i}", parent, kind, a / np.linalg.norm(a), rng.normal(scale=0.3, size=3), random_rotation(rng))
+            jt.Joint(
+                f"j{i}",
+                parent,
+                kind,
+                a / np.linalg.norm(a),
+                rng.normal(scale=0.3, size=3),
+                random_rotation(rng),
+            )
         )
         points.append(jt.Point(f"p{i}", f"j{i}", rng.normal(scale=0.2, size=3)))
     parents = [None if j.parent is None else int(j.parent[1:]) for j in joints]
@@ -37,7 +44,9 @@ def random_tree(rng, nq=None, p_prismatic=0.2, p_massless=0.3):
         leaf = i not in parents  # a massless leaf would make M singular
         if leaf or rng.uniform() > p_massless:
             m = rng.uniform(0.2, 5.0)
-            segments.append(jt.Segment(f"s{i}", f"j{i}", m, rng.normal(scale=0.2, size=3), random_inertia(rng, m)))
+            segments.append(
+                jt.Segment(f"s{i}", f"j{i}", m, rng.normal(scale=0.2, size=3), random_inertia(rng, m))
+            )
     return jt.Model.build(joints, segments, points, gravity=rng.normal(scale=5.0, size=3))
 
 

@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     # peak velocities against Driveline (real) and the exact motion (synthetic)
     poi = driveline_metrics()
     vtab = []
-    for ds, s, row in zip(datasets, short, rs.summary + rr.summary):
+    for _ds, s, row in zip(datasets, short, rs.summary + rr.summary):
         ir, ext = row["shoulder_ir_velocity_peak_deg_s"], row["elbow_extension_velocity_peak_deg_s"]
         if s == "synthetic":
             ref, label = truth_peaks(pitch), "exact motion"

@@ -3,8 +3,8 @@ fastball and the three bundled Driveline pitches, with the 13-DOF model (:func:`
 
 Liu & Gao give no numbers, only the shape of each torque; this script measures that shape (peak magnitudes,
 their times, the sign at release, the last sign change before it) and checks each of their statements.
-Optionally (``--kane``) the 7-DOF arm of Liu & Gao by Kane's method at one frame per real trial, through
-:func:`jaxthrow.preview.preview`, next to the 13-DOF torques of the same frame.
+Optionally (``--kane``) the 7-DOF arm of Liu & Gao by Kane's method at one frame per real trial
+(:func:`one_frame`), next to the 13-DOF torques of the same frame.
 
 Run from the repository root: ``.venv/bin/python experiments/liu_gao/run.py [--out DIR] [--kane]``
 """
@@ -15,15 +15,26 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
+import equinox as eqx
+import jax
+import jax.numpy as jnp
 import matplotlib as mpl
 import numpy as np
 from common import analyse_all, log, session_pitch, table
 
-from jaxthrow import plots
+import jaxthrow as jt
+from jaxthrow import kane, plots
+from jaxthrow.ik import initial_pose, levenberg_marquardt, tait_bryan
+from jaxthrow.mapping import map_markers
+from jaxthrow.model import PRISMATIC
+from jaxthrow.models import hirashima2008_from_markers, liu_gao_from_hirashima
+from jaxthrow.pipeline import CLINICAL_DOFS
+from jaxthrow.signal import filtfilt
 
 # (DOF, positive direction, negative direction) of the torques Liu & Gao plot
 TORQUES = (
@@ -117,17 +128,140 @@ def claims(ds):
     return out
 
 
-def kane_rows(trials):
-    """The 7-DOF arm (Kane) and the 13-DOF model at one frame per real trial (jaxthrow.preview)."""
-    from jaxthrow import preview
+# --- The 7-DOF arm (Kane) and the 13-DOF model at one frame of a real pitch (--kane) ---------------------------
+# Not the pipeline's subject: liu_gao_from_hirashima copies a hirashima2008 model's segments and joint placements,
+# not a calibrated elbow's tilted axes, so the 13-DOF model here is hirashima2008_from_markers, fitted to the
+# virtual markers alone.
+CUTOFF_HZ = 20.0  # the virtual markers low-passed as Driveline does (zero-lag 4th-order Butterworth)
+LEAD_S = 0.020  # the frame: this long before the peak speed of MP
+HALF_WINDOW = 2  # frames fitted either side of it; qd, qdd by central differences
+ARM_MARKERS = ("ELB", "WR-R", "WR-U", "MP")
 
+
+class Fit(NamedTuple):
+    """A marker fit at F frames: ``q (F, nq)``, per-marker errors ``error (F, nm)`` (m), ``converged (F,)``."""
+
+    q: jnp.ndarray
+    error: jnp.ndarray
+    converged: jnp.ndarray
+
+
+class OneFrame(NamedTuple):
+    """One trial at its frame: the models, the frame and the peak's (trial frames), the 13-DOF ``tau (13,)``,
+    the arm's ``tau7 (7,)`` about its joint axes, ``|tau7 - rnea|_inf`` and ``clinical (2 models, 2)``: elbow
+    varus, shoulder IR (N m)."""
+
+    model: jt.Model
+    arm: jt.Model
+    frame: int
+    peak_frame: int
+    tau: np.ndarray
+    tau7: np.ndarray
+    kane_vs_rnea: float
+    clinical: np.ndarray
+
+
+def _arm_markers(arm, offsets, q7, base):
+    """ELB, WR-R, WR-U, MP ``(4, 3)`` of the 7-DOF arm; ``offsets (2, 3)`` of WR-R, WR-U on the forearm."""
+    k = jt.forward_kinematics(arm, q7, base=base)
+    fa, hand = arm.dof_index("elbow_FE"), arm.dof_index("wrist_FE")
+    mp = arm.marker_offset[arm.marker_index("MP")]
+    wr = k.p[fa] + offsets @ k.R[fa].T
+    return jnp.concatenate([k.p[fa][None], wr, (k.p[hand] + k.R[hand] @ mp)[None]])
+
+
+@eqx.filter_jit
+def fit_arm(model, Q, X):
+    """The 7-DOF arm on the 13-DOF trunk of ``Q (F, 13)``, fitted to ``X (F, 4, 3)`` (``ARM_MARKERS``).
+
+    Its shoulder angles are those of the 13-DOF upper arm in the trunk (X-Y-Z), which fixes the twist the
+    markers cannot see (they see only the upper arm's twist plus ``elbow_PS``); the other four are fitted to
+    the markers frame after frame, started at ``(0, elbow_EF, wrist_UR, wrist_FE)``, on the 13-DOF trunk as the
+    base. Returns the arm (``liu_gao_from_hirashima``) and its :class:`Fit`.
+    """
+    z = jnp.zeros(model.nq)
+    arm = liu_gao_from_hirashima(model, Q[0], z, z)[0]
+    offsets = model.marker_offset[jnp.array([model.marker_index("WR-R"), model.marker_index("WR-U")])]
+    i = model.dof_index
+    trunk, sh, ua = i("trunk_LR"), i("shoulder_FE"), i("shoulder_IE")
+
+    def frame(x, inputs):
+        q, target = inputs
+        k = jt.forward_kinematics(model, q)  # the base pose of liu_gao_from_hirashima: the shoulder_FE frame
+        R = k.R[trunk] @ model.joint_rotation[sh]
+        base = jt.BaseMotion(rotation=R, position=k.p[trunk] + k.R[trunk] @ model.joint_position[sh])
+        q123 = tait_bryan(R.T @ k.R[ua], (0, 1, 2))
+
+        def error(x):
+            return _arm_markers(arm, offsets, jnp.concatenate([q123, x]), base) - target
+
+        x, _, ok = levenberg_marquardt(lambda x: error(x).ravel(), x)
+        return x, Fit(jnp.concatenate([q123, x]), jnp.linalg.norm(error(x), axis=1), ok)
+
+    x0 = jnp.stack([jnp.zeros(()), Q[0, i("elbow_EF")], Q[0, i("wrist_UR")], Q[0, i("wrist_FE")]])
+    return arm, jax.lax.scan(frame, x0, (Q, X))[1]
+
+
+@eqx.filter_jit
+def dynamics(model, q, qd, qdd, q7, qd7, qdd7):
+    """``tau (13,)`` by RNEA, the arm's ``tau7 (7,)`` by Kane's method (about its joint axes), ``|tau7 -
+    rnea|_inf`` on the arm, and the clinical moments ``(2, 2)`` of each model, at one frame."""
+    tau = jt.rnea(model, q, qd, qdd)
+    arm, base = liu_gao_from_hirashima(model, q, qd, qdd)
+    k = kane.torques(arm, q7, qd7, qdd7, speeds=kane.liu_gao_speeds, base=base)
+    check = jnp.max(jnp.abs(k.tau_qd - jt.rnea(arm, q7, qd7, qdd7, base=base)))
+    clinical = jnp.stack(
+        [jt.clinical_moments(model, q, qd, qdd, None, CLINICAL_DOFS[13]),
+         jt.clinical_moments(arm, q7, qd7, qdd7, base, CLINICAL_DOFS[7])]
+    )  # fmt: skip
+    return tau, k.tau_qd, check, clinical
+
+
+def _differences(Q, types, rate):
+    """``q, qd, qdd`` at the middle row of ``Q (F, n)`` by central differences (angles unwrapped)."""
+    Q = np.where([t == PRISMATIC for t in types], Q, np.unwrap(Q, axis=0))
+    c = len(Q) // 2
+    return Q[c], (Q[c + 1] - Q[c - 1]) * rate / 2.0, (Q[c + 1] - 2.0 * Q[c] + Q[c - 1]) * rate**2
+
+
+def one_frame(trial) -> OneFrame:
+    """Both models at the frame ``LEAD_S`` before the peak speed of MP (the markers smoothed at ``CUTOFF_HZ``):
+    the 13-DOF pose by :func:`jaxthrow.inverse_kinematics` at ``2 HALF_WINDOW + 1`` frames, the arm's by
+    :func:`fit_arm`."""
+    vm = map_markers(trial, None)
+    model = hirashima2008_from_markers(vm.markers, trial.body_mass)
+    smooth = {n: np.asarray(filtfilt(x, CUTOFF_HZ, trial.rate)) for n, x in vm.markers.items()}
+    speed = np.linalg.norm(np.gradient(smooth["MP"], 1.0 / trial.rate, axis=0), axis=1)
+    peak = int(np.argmax(speed))
+    t0 = peak - int(round(LEAD_S * trial.rate))
+    window = np.arange(t0 - HALF_WINDOW, t0 + HALF_WINDOW + 1)
+    X = np.stack([smooth[n][window] for n in model.marker_names], axis=1)
+    q0 = initial_pose(model, {n: smooth[n][window[0]] for n in model.marker_names})
+    Q = np.asarray(jt.inverse_kinematics(model, X, q0=q0).q)
+    arm, arm_fit = fit_arm(model, Q, X[:, [model.marker_index(n) for n in ARM_MARKERS]])
+    Q7 = np.asarray(arm_fit.q)
+    if not (np.isfinite(Q).all() and np.isfinite(Q7).all()):
+        raise ValueError(
+            f"{trial.path}: a marker fit gave a non-finite pose at frames {window[0]}-{window[-1]}"
+        )
+    q, qd, qdd = _differences(Q, model.joint_types, trial.rate)
+    q7, qd7, qdd7 = _differences(Q7, arm.joint_types, trial.rate)
+    tau, tau7, check, clinical = (np.asarray(a) for a in dynamics(model, q, qd, qdd, q7, qd7, qdd7))
+    return OneFrame(model, arm, int(t0), peak, tau, tau7, float(check), clinical)
+
+
+def kane_rows(trials):
+    """The 7-DOF arm (Kane) and the 13-DOF model at one frame per real trial (:func:`one_frame`)."""
     rows = []
     for tr in trials:
-        p = preview.preview(tr)
+        p = one_frame(tr)
         names13 = list(p.model.dof_names)
         names7 = list(p.arm.dof_names)
         t_ms = 1e3 * (p.frame - p.peak_frame) / tr.rate
-        g = lambda names, x, d: f"{x[names.index(d)]:+.0f}" if d in names else "-"
+
+        def g(names, x, d):
+            return f"{x[names.index(d)]:+.0f}" if d in names else "-"
+
         rows.append(
             [
                 tr.metadata.get("session_pitch", tr.path.name),
@@ -229,14 +363,17 @@ def main(argv=None) -> int:
         "",
     ]
     if args.kane:
-        log("7-DOF Kane arm at one frame per real trial (jaxthrow.preview) ...")
+        log("7-DOF Kane arm at one frame per real trial ...")
         lines += [
             "## The 7-DOF arm (Kane) against the 13-DOF model at one frame",
             "",
             (
-                "`jaxthrow.preview.preview`: its own provisional filter (20 Hz) and IK, the frame 20 ms before the "
-                "peak MP speed; 13-DOF torques vs the 7-DOF arm's torques about its joint axes (N m); clinical "
-                "moments 13-DOF / 7-DOF; the last column checks Kane against RNEA on the arm."
+                "`one_frame` in `run.py`: the virtual markers low-passed at 20 Hz, the 13-DOF model fitted to them "
+                "(`hirashima2008_from_markers`, not the pipeline's calibrated subject: the 7-DOF arm takes an "
+                "uncalibrated model's geometry) by `jaxthrow.inverse_kinematics` at 5 frames around the frame 20 ms "
+                "before the peak MP speed, qd and qdd by central differences; 13-DOF torques vs the 7-DOF arm's "
+                "torques about its joint axes (N m); clinical moments 13-DOF / 7-DOF; the last column checks Kane "
+                "against RNEA on the arm."
             ),
             "",
             *table(

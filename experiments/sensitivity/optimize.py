@@ -88,8 +88,10 @@ def study(name, model, t, q, steps):
     inputs = S.simulation_inputs(model, t, q, t_start=START)
     f = problem(model, inputs, DOFS)
     fj, run = jax.jit(f), optimizer(f)
-    bounded = lambda p: {"a": MAX_AMPLITUDE * np.tanh(np.asarray(p["a"])),
-                         "d": 1e3 * MAX_SHIFT * np.tanh(np.asarray(p["d"]))}  # fmt: skip
+    bounded = lambda p: {
+        "a": MAX_AMPLITUDE * np.tanh(np.asarray(p["a"])),
+        "d": 1e3 * MAX_SHIFT * np.tanh(np.asarray(p["d"])),
+    }
     zero = {"a": jnp.zeros(len(DOFS)), "d": jnp.zeros(len(DOFS))}
     v0, m0 = (float(x) for x in fj(zero))
     t0 = time.perf_counter()
@@ -120,13 +122,22 @@ def study(name, model, t, q, steps):
         b = cap - m0
         s = best(cap)
         if s is None:
-            rows.append({"budget": b, "v": np.nan, "varus": np.nan, "a": np.full(len(DOFS), np.nan),
-                         "d": np.full(len(DOFS), np.nan)})  # fmt: skip
+            rows.append(
+                {
+                    "budget": b,
+                    "v": np.nan,
+                    "varus": np.nan,
+                    "a": np.full(len(DOFS), np.nan),
+                    "d": np.full(len(DOFS), np.nan),
+                }
+            )
         else:
             rows.append({"budget": b, "v": s[0][0], "varus": s[0][1], **bounded(s[1])})
         log(f"{name}: budget {b:+.1f} N m: {rows[-1]['v']:.3f} m/s, varus {rows[-1]['varus']:.1f} N m")
-    log(f"{name}: nominal {v0:.3f} m/s, varus {m0:.1f} N m; best found {vf:.3f} m/s, varus {mf:.1f} N m "
-        f"({time.perf_counter() - t0:.0f} s, {len(found)} optimizations)")  # fmt: skip
+    log(
+        f"{name}: nominal {v0:.3f} m/s, varus {m0:.1f} N m; best found {vf:.3f} m/s, varus {mf:.1f} N m "
+        f"({time.perf_counter() - t0:.0f} s, {len(found)} optimizations)"
+    )
     return {
         "name": name,
         "v0": v0,
@@ -140,8 +151,14 @@ def main(quick=False):
     out = []
     for name, model, t, q, *_ in pitches(names=PITCHES):
         out.append(study(name, model, t, q, 60 if quick else 200))
-    setting = {"dofs": DOFS, "start": START, "centre": CENTRE, "width": WIDTH, "max_amplitude": MAX_AMPLITUDE,
-               "max_shift": MAX_SHIFT}  # fmt: skip
+    setting = {
+        "dofs": DOFS,
+        "start": START,
+        "centre": CENTRE,
+        "width": WIDTH,
+        "max_amplitude": MAX_AMPLITUDE,
+        "max_shift": MAX_SHIFT,
+    }
     with open(HERE / "output" / "optimize.pkl", "wb") as fh:
         pickle.dump({"setting": setting, "pitches": out}, fh)
     render()

@@ -91,48 +91,94 @@ def write(results):
     head = "| | " + " | ".join(names) + " |"
     rule = "|---|" + "---|" * len(names)
     L = ["# Sensitivity studies: the synthetic fastball and the three bundled real pitches", ""]
-    L += [("Real pitches: the default configuration (de Leva BSIP, lab-marker calibration, per-frame IK), each with "
-           "its calibrated subject model; synthetic: the fastball's exact motion on the thrower the demo samples "
-           "(`synthetic.lab_model`). Release (MP) speed is re-simulated "
-           "by RK4 (0.25 ms) under the inverse-dynamics forces of the motion, from the window's start to release; "
-           "every gradient is one reverse pass of `sensitivity.release_speed_gradients` (exact: the tests check it "
-           "against central differences). The torque perturbations act in a Gaussian window centred "
-           f"{1e3 * CENTRE:.0f} ms before release, {1e3 * WIDTH:.0f} ms wide (s.d.)."), ""]  # fmt: skip
-    L += ["## Release speed and the length of the re-simulation", "",
-          ("Open-loop sensitivity grows fast with the window (the chain under fixed torques is unstable): "
-           "largest |elasticity| of release speed to any segment factor, and largest |dv| per +10 % of one DOF's "
-           "torque in the window."), "",
-          "| pitch | hand speed at release (m/s) | re-simulated from -20 ms | " +
-          " | ".join(f"max abs elasticity, {1e3 * s:.0f} ms" for s in STARTS) + " | " +
-          " | ".join(f"max abs dv / +10 % (m/s), {1e3 * s:.0f} ms" for s in STARTS) + " |",
-          "|---|---|---|" + "---|" * (2 * len(STARTS))]  # fmt: skip
+    L += [
+        (
+            "Real pitches: the default configuration (de Leva BSIP, lab-marker calibration, per-frame IK), each with "
+            "its calibrated subject model; synthetic: the fastball's exact motion on the thrower the demo samples "
+            "(`synthetic.lab_model`). Release (MP) speed is re-simulated "
+            "by RK4 (0.25 ms) under the inverse-dynamics forces of the motion, from the window's start to release; "
+            "every gradient is one reverse pass of `sensitivity.release_speed_gradients` (exact: the tests check it "
+            "against central differences). The torque perturbations act in a Gaussian window centred "
+            f"{1e3 * CENTRE:.0f} ms before release, {1e3 * WIDTH:.0f} ms wide (s.d.)."
+        ),
+        "",
+    ]
+    L += [
+        "## Release speed and the length of the re-simulation",
+        "",
+        (
+            "Open-loop sensitivity grows fast with the window (the chain under fixed torques is unstable): "
+            "largest |elasticity| of release speed to any segment factor, and largest |dv| per +10 % of one DOF's "
+            "torque in the window."
+        ),
+        "",
+        "| pitch | hand speed at release (m/s) | re-simulated from -20 ms | "
+        + " | ".join(f"max abs elasticity, {1e3 * s:.0f} ms" for s in STARTS)
+        + " | "
+        + " | ".join(f"max abs dv / +10 % (m/s), {1e3 * s:.0f} ms" for s in STARTS)
+        + " |",
+        "|---|---|---|" + "---|" * (2 * len(STARTS)),
+    ]
     for r in results:
         e = [max(np.max(np.abs(x)) for x in elasticity(r["grads"][s]).values()) for s in STARTS]
         dv = [0.1 * np.max(np.abs(r["grads"][s].amplitude)) for s in STARTS]
-        L.append(f"| {r['name']} | {r['hand_speed']:.2f} | {float(r['grads'][START].speed):.2f} | "
-                 + " | ".join(f"{x:.3g}" for x in e) + " | " + " | ".join(f"{x:.3g}" for x in dv) + " |")  # fmt: skip
-    L += ["", (f"## Which segment parameters matter (re-simulation from {1e3 * START:.0f} ms; elasticity: % change "
-               "of release speed per +1 % of the factor)"), "", "| segment, factor | " + " | ".join(names) + " |",
-          rule]  # fmt: skip
+        L.append(
+            f"| {r['name']} | {r['hand_speed']:.2f} | {float(r['grads'][START].speed):.2f} | "
+            + " | ".join(f"{x:.3g}" for x in e)
+            + " | "
+            + " | ".join(f"{x:.3g}" for x in dv)
+            + " |"
+        )
+    L += [
+        "",
+        (
+            f"## Which segment parameters matter (re-simulation from {1e3 * START:.0f} ms; elasticity: % change "
+            "of release speed per +1 % of the factor)"
+        ),
+        "",
+        "| segment, factor | " + " | ".join(names) + " |",
+        rule,
+    ]
     el = [elasticity(r["grads"][START]) for r in results]
     for k, sname in enumerate(SEG):
         for f in FIELDS:
             L.append(f"| {sname}, {f} | " + " | ".join(f"{e[f][k]:+.3f}" for e in el) + " |")
-    L += ["", (f"## Torque amplitude and timing (re-simulation from {1e3 * START:.0f} ms): dv (m/s) per +10 % of "
-               "the DOF's torque in the window / per 1 ms later"), "", head.replace("| |", "| DOF |"), rule]  # fmt: skip
+    L += [
+        "",
+        (
+            f"## Torque amplitude and timing (re-simulation from {1e3 * START:.0f} ms): dv (m/s) per +10 % of "
+            "the DOF's torque in the window / per 1 ms later"
+        ),
+        "",
+        head.replace("| |", "| DOF |"),
+        rule,
+    ]
     g0 = [r["grads"][START] for r in results]
     order = np.argsort(-np.max([np.abs(g.amplitude) for g in g0], axis=0))
     for i in order:
-        L.append(f"| {dofs[i]} | " + " | ".join(f"{0.1 * g.amplitude[i]:+.2f} / {1e-3 * g.shift[i]:+.2f}"
-                                               for g in g0) + " |")  # fmt: skip
+        L.append(
+            f"| {dofs[i]} | "
+            + " | ".join(f"{0.1 * g.amplitude[i]:+.2f} / {1e-3 * g.shift[i]:+.2f}" for g in g0)
+            + " |"
+        )
     n = results[0]["mc_n"]
-    L += ["", (f"## BSIP uncertainty: {n} models per pitch, uniform factors +-5 % mass, +-2 % CoM offset, "
-               "+-10 % inertia per segment, independent; inverse dynamics over "
-               f"{1e3 * MC_WINDOW[0]:.0f} .. {1e3 * MC_WINDOW[1]:.0f} ms"), "",
-          "Nominal value, and the Monte-Carlo standard deviation as % of it (first-order estimate in brackets):", "",
-          head.replace("| |", "| quantity |"), rule]  # fmt: skip
-    rows = [("peak elbow varus moment (N m)", lambda o: o.peak_varus),
-            ("peak shoulder IR moment (N m)", lambda o: o.peak_internal)]  # fmt: skip
+    L += [
+        "",
+        (
+            f"## BSIP uncertainty: {n} models per pitch, uniform factors +-5 % mass, +-2 % CoM offset, "
+            "+-10 % inertia per segment, independent; inverse dynamics over "
+            f"{1e3 * MC_WINDOW[0]:.0f} .. {1e3 * MC_WINDOW[1]:.0f} ms"
+        ),
+        "",
+        "Nominal value, and the Monte-Carlo standard deviation as % of it (first-order estimate in brackets):",
+        "",
+        head.replace("| |", "| quantity |"),
+        rule,
+    ]
+    rows = [
+        ("peak elbow varus moment (N m)", lambda o: o.peak_varus),
+        ("peak shoulder IR moment (N m)", lambda o: o.peak_internal),
+    ]
     for d in ("trunk_LR", "shoulder_IE", "elbow_EF", "wrist_FE"):
         i = dofs.index(d)
         rows.append((f"peak abs tau {d} (N m)", lambda o, i=i: o.peak_torque[i]))
@@ -143,9 +189,16 @@ def write(results):
             cells.append(f"{nom:.1f}: {100 * sd / nom:.2f} % ({100 * lin / nom:.2f} %)")
         L.append(f"| {label} | " + " | ".join(cells) + " |")
     sources = dofs + ("V", "g")
-    L += ["", ("Induced-acceleration shares (contribution / sum of |contributions|) of the three largest sources of "
-               "shoulder IR and elbow extension velocity: nominal +- Monte-Carlo s.d."), "",
-          head.replace("| |", "| target |"), rule]  # fmt: skip
+    L += [
+        "",
+        (
+            "Induced-acceleration shares (contribution / sum of |contributions|) of the three largest sources of "
+            "shoulder IR and elbow extension velocity: nominal +- Monte-Carlo s.d."
+        ),
+        "",
+        head.replace("| |", "| target |"),
+        rule,
+    ]
     for d in SHARE_DOFS:
         i = dofs.index(d)
         cells = []
@@ -160,8 +213,11 @@ def write(results):
     for r in results:
         s, nom = np.asarray(r["mc"].samples.share), np.asarray(r["mc"].nominal.share)
         flips.append(int(np.sum(np.argmax(np.abs(s), axis=2) != np.argmax(np.abs(nom), axis=1)[None])))
-    L.append("Largest source of a DOF's velocity changed by the BSIP draw in " +
-             ", ".join(f"{f} ({r['name']})" for f, r in zip(flips, results)) + f" of {n * len(dofs)} (model, DOF) cases.")  # fmt: skip
+    L.append(
+        "Largest source of a DOF's velocity changed by the BSIP draw in "
+        + ", ".join(f"{f} ({r['name']})" for f, r in zip(flips, results))
+        + f" of {n * len(dofs)} (model, DOF) cases."
+    )
     L += ["", "![](sensitivity.png)", ""]
     return L
 
@@ -224,37 +280,60 @@ def figure(results, path):
 
 def optimization_section(opt):
     s = opt["setting"]
-    L = ["## The torque timing that most raises release speed at a fixed peak elbow varus (`optimize.py`)", "",
-         (f"Changes of the torques of {', '.join(s['dofs'])} inside a Gaussian window (centre "
-          f"{1e3 * s['centre']:.0f} ms, s.d. {1e3 * s['width']:.0f} ms): each shifted in time by at most "
-          f"+-{1e3 * s['max_shift']:.0f} ms and scaled by at most +-{100 * s['max_amplitude']:.0f} %; the motion "
-          f"re-simulated from {1e3 * s['start']:.0f} ms; release speed maximised (optax Adam) with the peak elbow "
-          "varus moment over the re-simulated motion held at most at its nominal value plus a budget. "
-          "Binding: the optimum's peak varus sits at the cap (within 0.5 N m) and the unconstrained optimum's is "
-          "above it."), ""]  # fmt: skip
+    L = [
+        "## The torque timing that most raises release speed at a fixed peak elbow varus (`optimize.py`)",
+        "",
+        (
+            f"Changes of the torques of {', '.join(s['dofs'])} inside a Gaussian window (centre "
+            f"{1e3 * s['centre']:.0f} ms, s.d. {1e3 * s['width']:.0f} ms): each shifted in time by at most "
+            f"+-{1e3 * s['max_shift']:.0f} ms and scaled by at most +-{100 * s['max_amplitude']:.0f} %; the motion "
+            f"re-simulated from {1e3 * s['start']:.0f} ms; release speed maximised (optax Adam) with the peak elbow "
+            "varus moment over the re-simulated motion held at most at its nominal value plus a budget. "
+            "Binding: the optimum's peak varus sits at the cap (within 0.5 N m) and the unconstrained optimum's is "
+            "above it."
+        ),
+        "",
+    ]
     for r in opt["pitches"]:
-        L += [(f"**{r['name']}**: nominal {r['v0']:.2f} m/s, peak varus {r['varus0']:.1f} N m; unconstrained "
-               f"optimum {r['free']['v']:.2f} m/s at {r['free']['varus']:.1f} N m."), "",
-              "| varus budget (N m) | cap (N m) | release speed (m/s) | peak varus (N m) | binds | "
-              + " | ".join(f"{d} shift (ms) / amplitude" for d in s["dofs"]) + " |",
-              "|---|---|---|---|---|" + "---|" * len(s["dofs"])]  # fmt: skip
+        L += [
+            (
+                f"**{r['name']}**: nominal {r['v0']:.2f} m/s, peak varus {r['varus0']:.1f} N m; unconstrained "
+                f"optimum {r['free']['v']:.2f} m/s at {r['free']['varus']:.1f} N m."
+            ),
+            "",
+            "| varus budget (N m) | cap (N m) | release speed (m/s) | peak varus (N m) | binds | "
+            + " | ".join(f"{d} shift (ms) / amplitude" for d in s["dofs"])
+            + " |",
+            "|---|---|---|---|---|" + "---|" * len(s["dofs"]),
+        ]
         binding = []
         for row in r["rows"]:
             cap = r["varus0"] + row["budget"]
             if not np.isfinite(row["v"]):
-                L.append(f"| {row['budget']:+.1f} | {cap:.1f} | - | - | infeasible: no change found within the "
-                         "bounds meets the cap |" + " |" * (len(s["dofs"]) - 1))  # fmt: skip
+                L.append(
+                    f"| {row['budget']:+.1f} | {cap:.1f} | - | - | infeasible: no change found within the "
+                    "bounds meets the cap |" + " |" * (len(s["dofs"]) - 1)
+                )
                 continue
             binds = abs(row["varus"] - cap) < 0.5 and r["free"]["varus"] > cap + 0.5
             if binds:
                 binding.append(row)
-            L.append(f"| {row['budget']:+.1f} | {cap:.1f} | {row['v']:.3f} | {row['varus']:.1f} | "
-                     f"{'yes' if binds else 'no'} | "
-                     + " | ".join(f"{d:+.2f} / {100 * a:+.1f} %" for d, a in zip(row["d"], row["a"])) + " |")  # fmt: skip
+            L.append(
+                f"| {row['budget']:+.1f} | {cap:.1f} | {row['v']:.3f} | {row['varus']:.1f} | "
+                f"{'yes' if binds else 'no'} | "
+                + " | ".join(f"{d:+.2f} / {100 * a:+.1f} %" for d, a in zip(row["d"], row["a"]))
+                + " |"
+            )
         pts = [(r["free"]["varus"], r["free"]["v"])] + [(x["varus"], x["v"]) for x in binding]
         slope = np.polyfit(*zip(*pts), 1)[0] if len(pts) > 1 else np.nan
-        L += ["", (f"Trade-off where the cap binds: {1e3 * slope:+.0f} mm/s of release speed per N m of peak varus "
-                   f"(least squares over the unconstrained optimum and the {len(binding)} binding caps)."), ""]  # fmt: skip
+        L += [
+            "",
+            (
+                f"Trade-off where the cap binds: {1e3 * slope:+.0f} mm/s of release speed per N m of peak varus "
+                f"(least squares over the unconstrained optimum and the {len(binding)} binding caps)."
+            ),
+            "",
+        ]
     L += ["![](tradeoff.png)", ""]
     return L
 
@@ -273,7 +352,7 @@ def tradeoff_figure(opt, path):
         a.plot(
             [x["varus"] for x in r["rows"]], [x["v"] for x in r["rows"]], "o-", label="optimum at each budget"
         )
-        for x, c in zip(r["rows"], caps):
+        for c in caps:
             a.axvline(c, color="0.85", lw=0.8, zorder=0)
         a.plot([r["varus0"]], [r["v0"]], "ks", label="nominal")
         a.plot([r["free"]["varus"]], [r["free"]["v"]], "r^", label="unconstrained optimum")

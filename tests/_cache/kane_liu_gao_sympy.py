@@ -3,7 +3,7 @@
 # fmt: off
 import math
 
-HASH = 'a9e2446b806c99db'
+HASH = 'dc0e476786c344ac'
 
 def base(a, ad, add):
     a1, a2, a3, = a
