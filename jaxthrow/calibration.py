@@ -51,13 +51,15 @@ N_SUBJECT = 9  # the entries of theta before the marker offsets
 class Prior(NamedTuple):
     """Standard deviations of :func:`calibrate`'s cost: ``marker`` (m) the expected misfit of a marker of weight
     1 (noise and skin motion), ``length`` (m) of the shoulder centre and the two arm lengths about their
-    measured values, ``angle`` (rad) of the carrying angle about its guess, ``offset (nm, 3)`` (m) of each
-    coordinate of each marker's offset about its guess."""
+    measured values, ``angle`` (rad) of the carrying angle and the flexion axis's tilt about their guesses,
+    ``offset (nm, 3)`` (m) of each coordinate of each marker's offset about its guess, ``pronation`` (rad) of
+    the pronation axis's two tilts from the forearm's long axis (``None``: ``angle``)."""
 
     marker: float
     length: float
     angle: float
     offset: jnp.ndarray
+    pronation: float | None = None
 
 
 class Calibration(NamedTuple):
@@ -123,8 +125,11 @@ def calibrate(model: Model, X, W, q_init, prior: Prior, iterations: int = ITERAT
     ``model.marker_names``), weights ``W (nm,)`` (0: not fitted), from the poses ``q_init (K, nq)`` and the
     guesses in ``model`` (``theta0 = parameters(model)``), under ``prior``."""
     theta0 = parameters(model)
-    # theta: 5 lengths (s, l_u, l_f), 4 angles (c, a_f, a_p), then the offsets
-    sd = jnp.concatenate([jnp.full(5, prior.length), jnp.full(4, prior.angle), jnp.ravel(prior.offset)])
+    # theta: 5 lengths (s, l_u, l_f), 4 angles (c, a_f; a_p), then the offsets
+    ps = prior.angle if prior.pronation is None else prior.pronation
+    sd = jnp.concatenate(
+        [jnp.full(5, prior.length), jnp.full(2, prior.angle), jnp.full(2, ps), jnp.ravel(prior.offset)]
+    )
     sw = jnp.repeat(jnp.sqrt(jnp.asarray(W)) / prior.marker, 3)
 
     def residual(q, theta, x):

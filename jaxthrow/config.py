@@ -64,7 +64,9 @@ Sections and keys (defaults in brackets):
     centre, elbow anatomy and marker offsets; ``iterations`` [100]; the prior's standard deviations:
     ``marker_sd_mm`` [10] (a weight-1 marker's misfit: noise and skin motion), ``length_sd_mm`` [10] (shoulder
     centre and arm lengths about the virtual markers' values), ``angle_sd_deg`` [10] (the elbow's axes and
-    carrying angle about a hinge normal to the humerus), ``offset_sd_mm`` [10] (each offset about its guess).
+    carrying angle about a hinge normal to the humerus), ``offset_sd_mm`` [10] (each offset about its guess),
+    ``pronation_sd_deg`` [10] (the pronation axis's tilt from the forearm's long axis: smaller keeps the elbow
+    angle right on real pitches, at a cost in the humerus's twist; docs/architecture.md).
 ``[checks]`` (plausibility of each trial, :mod:`jaxthrow.checks`; a trial outside them fails, naming the key)
     ``[low, high]`` ranges: ``body_mass_kg`` [30, 200], ``height_m`` [1.2, 2.3] (where the trial's metadata has
     it), the median segment lengths over the window from the virtual markers (m): ``trunk_length_m`` (T-LOW ->
@@ -158,6 +160,7 @@ class Config:
     length_sd_mm: float = _f("calibration", "shoulder centre and arm lengths about the measured (mm)", 10.0)
     angle_sd_deg: float = _f("calibration", "elbow axes and carrying angle about a plain hinge (deg)", 10.0)
     offset_sd_mm: float = _f("calibration", "marker offsets about their guesses (mm)", 10.0)
+    pronation_sd_deg: float = _f("calibration", "pronation axis about the forearm's long axis (deg)", 10.0)
     metadata_file: str = _f("metadata", "column: the trial's file name or stem", "filename_new", key="file")
     metadata_trial: str = _f("metadata", "column: the trial's name", "session_pitch", key="trial")
     metadata_body_mass_kg: str = _f(
@@ -262,7 +265,7 @@ class Config:
             if not isinstance(v, int) or isinstance(v, bool) or v < (4 if k == "calibration_frames" else 1):
                 key = "calibration." + k.removeprefix("calibration_")
                 raise e(f"{key} = {v!r}, expected an integer >= {4 if k == 'calibration_frames' else 1}")
-        for k in ("marker_sd_mm", "length_sd_mm", "angle_sd_deg", "offset_sd_mm"):
+        for k in ("marker_sd_mm", "length_sd_mm", "angle_sd_deg", "offset_sd_mm", "pronation_sd_deg"):
             if not getattr(self, k) > 0:
                 raise e(f"calibration.{k} = {getattr(self, k)!r}, expected > 0")
         for f in dataclasses.fields(self):

@@ -363,6 +363,7 @@ def calibrate_subject(
         1e-3 * config.length_sd_mm,
         np.deg2rad(config.angle_sd_deg),
         sd,
+        np.deg2rad(config.pronation_sd_deg),
     )
     n = config.calibration_iterations
 

@@ -197,8 +197,9 @@ def test_trajectory_ik_issue_bars(truth, noisy_trajectory):
 
 
 def test_calibrate_recovers_parameters_from_a_perturbed_guess(truth):
-    """calibration.calibrate alone, on exact markers of the true model: from lengths 1 cm off and offsets 5 mm
-    off, the lengths and offsets come back (the priors pull toward the guess, so not to round-off) and
+    """calibration.calibrate alone, on exact markers of the true model: from lengths 1 cm off, offsets 5 mm
+    off and the pronation axis tilted 5 deg further, the lengths, offsets and axis come back (the priors pull
+    toward the guess, so not to round-off); a tight ``Prior.pronation`` holds the axis at its guess instead;
     ``parameters`` / ``with_parameters`` are inverse."""
     model, pitch = truth
     theta = np.asarray(calibration.parameters(model))
@@ -211,6 +212,7 @@ def test_calibrate_recovers_parameters_from_a_perturbed_guess(truth):
     guess_theta = theta.copy()
     guess_theta[3:5] += 0.01
     guess_theta[calibration.N_SUBJECT :] += rng.normal(0.0, 0.005, theta.size - calibration.N_SUBJECT)
+    guess_theta[7] += np.tan(np.deg2rad(5.0))  # the pronation axis's tilt toward the forearm's x
     guess = calibration.with_parameters(model, jnp.asarray(guess_theta))
     W = np.array([0.0 if n in jt.models.HIRASHIMA_MARKERS else 1.0 for n in model.marker_names])
     prior = calibration.Prior(1e-3, 0.05, 0.5, np.full((len(W), 3), 0.05))
@@ -221,6 +223,10 @@ def test_calibrate_recovers_parameters_from_a_perturbed_guess(truth):
     arm = [model.marker_index(n) for n in ARM]
     assert 1e3 * np.abs(np.asarray(c.marker_offset)[arm] - np.asarray(model.marker_offset)[arm]).max() < 2.5
     assert float(np.asarray(c.rms_mm)[W > 0].max()) < 0.5
+    fitted = np.asarray(calibration.parameters(c.model))
+    assert abs(np.degrees(np.arctan(fitted[7]) - np.arctan(theta[7]))) < 0.5  # deg: back from 5 deg off
+    held = calibration.calibrate(guess, X, W, q0, prior._replace(pronation=1e-5))
+    assert np.abs(np.asarray(calibration.parameters(held.model))[7:9] - guess_theta[7:9]).max() < 1e-4
 
 
 def test_lab_mapping_errors(tmp_path):

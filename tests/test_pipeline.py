@@ -229,7 +229,13 @@ def test_real_pitches_driveline_configuration(real):
 
 
 def test_config_file_round_trip_and_errors(tmp_path):
-    cfg = Config(cutoff_hz=12.5, bsip="ae1992", residual_grid_hz=(1.0, 40.0, 1.0), body_mass_kg=80.0)
+    cfg = Config(
+        cutoff_hz=12.5,
+        bsip="ae1992",
+        residual_grid_hz=(1.0, 40.0, 1.0),
+        body_mass_kg=80.0,
+        pronation_sd_deg=0.5,
+    )
     path = tmp_path / "c.toml"
     path.write_text(cfg.to_toml())
     assert load_config(path) == cfg
@@ -247,6 +253,7 @@ def test_config_file_round_trip_and_errors(tmp_path):
             "ik.method = 'trajectory' smooths the joint angles in the fit: filter.domain must be 'markers'"
         ),
         "[ik]\nsmoothing = 4\n": "ik.smoothing = 4, expected 2 (acceleration) or 3 (jerk)",
+        "[calibration]\npronation_sd_deg = 0\n": "calibration.pronation_sd_deg = 0, expected > 0",
     }
     for text, message in cases.items():
         path.write_text(text)
