@@ -457,7 +457,23 @@ def _clinical(model: Model, q, m, base: BaseMotion | None, dofs):
     return jnp.stack([varus, internal])
 
 
-def _frame(model: Model, t, q, qd, qdd):
+class FrameDynamics(NamedTuple):
+    """Stage 7 at one frame (:func:`_frame`): the generalized forces, the induced accelerations ``(nq, nq + 2)``,
+    the 15 velocity components and their accelerations ``(nq, 15)``, the shoulder's, elbow's and wrist's moments
+    and forces ``(3, 3)`` (proximal frame), the clinical moments and the hand's (MP) speed."""
+
+    tau: jnp.ndarray
+    induced_acceleration: jnp.ndarray
+    velocity_component: jnp.ndarray
+    component_acceleration: jnp.ndarray
+    joint_moment: jnp.ndarray
+    joint_force: jnp.ndarray
+    elbow_varus_moment: jnp.ndarray
+    shoulder_ir_moment: jnp.ndarray
+    hand_speed: jnp.ndarray
+
+
+def _frame(model: Model, t, q, qd, qdd) -> FrameDynamics:
     """The dynamics of one frame (stage 7)."""
     m = release_ball(model, t >= 0.0)
     tau = rnea(m, q, qd, qdd)
@@ -467,7 +483,9 @@ def _frame(model: Model, t, q, qd, qdd):
     mp = model.marker_index("MP")
     v = jax.jvp(lambda q: marker_positions(model, q)[mp], (q,), (qd,))[1]
     ia, vc, ca = induced_and_component_accelerations(m, q, qd, tau)
-    return tau, ia, vc.T, ca.T, loads.moment[j], loads.force[j], varus, internal, jnp.linalg.norm(v)
+    return FrameDynamics(
+        tau, ia, vc.T, ca.T, loads.moment[j], loads.force[j], varus, internal, jnp.linalg.norm(v)
+    )
 
 
 def _integral(t, y, stop):
@@ -502,28 +520,30 @@ def _trajectory_ik(model: Model, X, W, q, fc, rate: float, order: int):
     return fit, residual
 
 
-def _core(
-    model: Model,
-    X,
-    q0,
-    W,
-    fc,
-    t0: float,
-    rate: float,
-    integral_start: float,
-    resim_start: float,
-    iterations: int,
-    q_cutoff: float,
-    order: int,
-    method: str,
-    smoothing: int,
-    margin: int,
-) -> Analysis:
-    """Stages 6-8 on the grid ``t0 + k / rate`` (s from release) of the markers ``X (T + 2 margin, nm, 3)``
-    weighted ``W (nm,)`` from ``q0`` (:class:`Prepared`); ``q_cutoff`` (Hz): the low-pass of the joint
-    coordinates after IK (0: none, the markers were filtered); ``method``: ``ik.method``, with ``"trajectory"``
-    the markers are unfiltered and span ``margin`` more frames either side, ``fc (nm,)`` their cutoffs set the
-    prior and ``smoothing`` is the difference it penalises."""
+class Statics(NamedTuple):
+    """What of a configuration changes the compiled stages 6-8 (:func:`_statics`): the grid ``t0 + k / rate``
+    (s from release), the integrals' and the re-simulation's starts (s), IK's ``iterations``, ``q_cutoff`` (Hz:
+    the low-pass of the joint coordinates after IK; 0: none, the markers were filtered) and the filter's
+    ``order``, ``ik.method`` and, for ``"trajectory"``, the ``smoothing`` difference its prior penalises and the
+    ``margin`` frames its markers span either side of the window."""
+
+    t0: float
+    rate: float
+    integral_start: float
+    resim_start: float
+    iterations: int
+    q_cutoff: float
+    order: int
+    method: str
+    smoothing: int
+    margin: int
+
+
+def _core(model: Model, X, q0, W, fc, st: Statics) -> Analysis:
+    """Stages 6-8 (``st``: :class:`Statics`) of the markers ``X (T + 2 margin, nm, 3)`` weighted ``W (nm,)`` from
+    ``q0`` (:class:`Prepared`); with ``ik.method = "trajectory"`` the markers are unfiltered and their cutoffs
+    ``fc (nm,)`` set the prior."""
+    t0, rate, integral_start, resim_start, iterations, q_cutoff, order, method, smoothing, margin = st
     ik = inverse_kinematics(model, X, weights=W, q0=q0, iterations=iterations)
     q, residual, converged, iters = ik.q, ik.residual_mm, ik.converged, ik.iterations
     if method == "trajectory":
@@ -538,7 +558,7 @@ def _core(
     s = spline_fit(t, q)
     qd, qdd = spline_eval(s, t, 1), spline_eval(s, t, 2)
     out = jax.vmap(_frame, in_axes=(None, 0, 0, 0, 0))(model, t, q, qd, qdd)
-    tau, ia, vc, ca = out[:4]
+    ia, ca = out.induced_acceleration, out.component_acceleration
 
     start, zero = (_index(t0, rate, x) for x in (integral_start, 0.0))
     trunk = np.array([n.startswith("trunk_") for n in model.dof_names])
@@ -558,61 +578,57 @@ def _core(
     sim = resimulate(model, ts, tau_s, qs[0], qds[0], t_start=resim_start, t_end=0.0, dt=RESIM_DT)
     error = marker_errors_mm(model, sim.q[-1], q[zero])
     return Analysis(
-        t,
-        q,
-        qd,
-        qdd,
-        residual,
-        converged,
-        iters,
-        tau,
-        ia,
-        vc,
-        ca,
-        *out[4:],
-        contribution,
-        stop,
-        component_contribution,
-        error,
+        t=t,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        marker_residual_mm=residual,
+        converged=converged,
+        iterations=iters,
+        **out._asdict(),
+        contribution=contribution,
+        window_end_s=stop,
+        component_contribution=component_contribution,
+        resimulation_error_mm=error,
     )
 
 
-def _assuming(model: Model, X, q0, W, fc, *args):
-    """:func:`_core`, its dynamics folded by the subjects' common structure (the last of ``args``,
-    :func:`jaxthrow.dynamics.common_structure`): the models are traced (vmapped), their numbers not known.
+def _assuming(model: Model, X, q0, W, fc, st: Statics, known):
+    """:func:`_core`, its dynamics folded by the subjects' common structure ``known``
+    (:func:`jaxthrow.dynamics.common_structure`): the models are traced (vmapped), their numbers not known.
     Returns the analysis and its run-time checks (:class:`jaxthrow._guards.Flags`), collected rather than raised
     in the program, so that JAX's persistent cache stores it; among them the model's agreement with the
     structure, checked once, with the ball and without (``assume_structure``'s ``models``)."""
-    with _guards.collect() as flags, assume_structure(args[-1], models=(model, release_ball(model))):
-        analysis = _core(model, X, q0, W, fc, *args[:-1])
+    with _guards.collect() as flags, assume_structure(known, models=(model, release_ball(model))):
+        analysis = _core(model, X, q0, W, fc, st)
         return analysis, flags()
 
 
 _A = eqx.if_array(0)
-_batch = eqx.filter_jit(eqx.filter_vmap(_assuming, in_axes=(_A,) * 5 + (None,) * 11))
+_batch = eqx.filter_jit(eqx.filter_vmap(_assuming, in_axes=(_A,) * 5 + (None, None)))
 
 
 def _stack(items):
     return jax.tree.map(lambda *x: np.stack([np.asarray(a) for a in x]), *items)  # NumPy: no program per leaf
 
 
-def _run_batch(args: tuple, static: tuple, known) -> tuple[Analysis, _guards.Flags]:
-    """``_batch(*args, *static, known)``: its program traced once and kept, serialized, in the compilation cache's
+def _run_batch(args: tuple, static: Statics, known) -> tuple[Analysis, _guards.Flags]:
+    """``_batch(*args, static, known)``: its program traced once and kept, serialized, in the compilation cache's
     folder (:func:`jaxthrow._cache.exported`, keyed by the package's source, the versions, ``static``, ``known``,
     the models' pytree structure and the shapes), so that a later process neither traces nor compiles it."""
 
     def stages(*args):
-        analysis, flags = _batch(*args, *static, known)
+        analysis, flags = _batch(*args, static, known)
         return tuple(analysis), flags
 
     outs, flags = _kept("stages_6_8", stages, args, (static, known))
     return Analysis(*outs), flags
 
 
-def _statics(config: Config) -> tuple:
-    """:func:`_core`'s arguments after ``fc`` for ``config`` (static: they change the compiled program)."""
+def _statics(config: Config) -> Statics:
+    """:class:`Statics` of ``config`` (they change the compiled program)."""
     q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
-    return (
+    return Statics(
         float(grid_times(config)[0]),
         config.rate_hz,
         config.integral_start_s,

@@ -112,7 +112,7 @@ def test_pipeline_programs_hold_no_callback():
     stacked = jax.tree.map(lambda x: x[None], p.model)
     args = [jnp.asarray(a)[None] for a in (p.markers, p.q0, p.weights, p.cutoff_hz)]
     static = pipeline._statics(config)
-    assert callbacks(lambda m, *a: pipeline._batch(m, *a, *static, known), stacked, *args) == []
+    assert callbacks(lambda m, *a: pipeline._batch(m, *a, static, known), stacked, *args) == []
     markers = np.array(p.markers)
     markers[10, 8, 1] = np.nan  # the inputs are checked at the boundary, trial by trial, with IK's own checks
     with pytest.raises(ValueError, match=f"^{trial.path}: inverse_kinematics: markers contain NaN"):
