@@ -48,9 +48,8 @@ def _common(p: argparse.ArgumentParser):
     p.add_argument(
         "--metadata",
         metavar="TABLE.csv",
-        help="per-trial metadata, one row per trial file (body "
-        "mass, height, hand, release time, name; the OpenBiomechanics metadata.csv as it comes; other "
-        "columns: [metadata] in the config)",
+        help="per-trial metadata, one row per trial file (body mass, height, hand, release time, name; "
+        "the OpenBiomechanics metadata.csv as it comes; other columns: [metadata] in the config)",
     )
     p.add_argument(
         "--cache-dir",
@@ -60,8 +59,8 @@ def _common(p: argparse.ArgumentParser):
     p.add_argument(
         "--units",
         choices=("m", "cm", "mm"),
-        help="unit of CSV files and of TRC files without "
-        "one in their header (default: the mapping's meta.units; a C3D's or TRC's own units win)",
+        help="unit of CSV files and of TRC files without one in their header "
+        "(default: the mapping's meta.units; a C3D's or TRC's own units win)",
     )
 
 
@@ -106,28 +105,27 @@ def _parser() -> argparse.ArgumentParser:
         type=int,
         default=8,
         metavar="N",
-        help="trials vmapped per compiled call (default "
-        "8); a step (a task on a cluster) is one chunk, written when done",
+        help="trials vmapped per compiled call (default 8); "
+        "a step (a task on a cluster) is one chunk, written when done",
     )
     on = b.add_mutually_exclusive_group()
     on.add_argument(
         "--workers",
         type=int,
         metavar="N",
-        help="run on a local Dask cluster of N worker processes, "
-        "one thread each (needs jaxthrow[cluster]; default: this process, one chunk at a time)",
+        help="run on a local Dask cluster of N worker processes, one thread each "
+        "(needs jaxthrow[cluster]; default: this process, one chunk at a time)",
     )
     on.add_argument(
         "--scheduler",
         metavar="ADDRESS",
-        help="run on the Dask cluster whose scheduler is at ADDRESS "
-        "(tcp://host:port, or a scheduler file); its workers must see DIR and --out at the same paths",
+        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://host:port, or a scheduler file); "
+        "its workers must see DIR and --out at the same paths",
     )
     b.add_argument(
         "--force",
         action="store_true",
-        help="redo the trials already done in --out (default: skip "
-        "them; a rerun resumes an interrupted batch)",
+        help="redo the trials already done in --out (default: skip them; a rerun resumes an interrupted batch)",
     )
     _common(b)
     r = sub.add_parser("report", help="redraw the figures and report of a results folder")

@@ -207,17 +207,7 @@ def release_speed_gradients(
         float(dt),
         structure(model),
     )
-    return ReleaseSpeedGradients(
-        v,
-        gm.segment_mass,
-        gm.segment_com,
-        gm.segment_inertia,
-        gm.joint_position,
-        gm.marker_offset,
-        gf,
-        ga,
-        gs,
-    )
+    return ReleaseSpeedGradients(v, *(getattr(gm, n) for n in _ARRAYS), gf, ga, gs)
 
 
 class FrontEnd(NamedTuple):

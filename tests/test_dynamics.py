@@ -293,22 +293,12 @@ def test_prescribed_base_motion(rng):
 
 
 def _with_points(big, model):
-    return jt.Model.build(
+    """``big`` carrying ``model``'s markers on the same bodies."""
+    return big.with_markers(
         [
-            jt.Joint(n, None if p < 0 else big.dof_names[p], t, a, x, R)
-            for n, p, t, a, x, R in zip(
-                big.dof_names,
-                big.parents,
-                big.joint_types,
-                np.asarray(big.joint_axis),
-                np.asarray(big.joint_position),
-                np.asarray(big.joint_rotation),
-            )
-        ],
-        points=[
             jt.Point(n, model.dof_names[b], o)
-            for n, b, o in zip(model.marker_names, model.marker_body, np.asarray(model.marker_offset))
-        ],
+            for n, b, o in zip(model.marker_names, model.marker_body, model.marker_offset)
+        ]
     )
 
 
