@@ -96,8 +96,8 @@ def banded_cholesky_solve(diag, off, b):
 
 def difference_bands(T: int, order: int):
     """Bands of ``D^T D`` (``D``: the ``(T - order, T)`` order-th difference, no ``dt``):
-    ``(diag (T,), off (T, order))``
-    with ``off[k, j] = (D^T D)[k, k-1-j]`` (0 where ``k-1-j < 0``). NumPy, static."""
+    ``(diag (T,), off (T, order))`` with ``off[k, j] = (D^T D)[k, k-1-j]`` (0 where ``k-1-j < 0``). NumPy,
+    static."""
     c = np.array([(-1.0) ** (order - j) * comb(order, j) for j in range(order + 1)])
     D = np.zeros((max(T - order, 0), T))
     for i in range(T - order):
@@ -181,9 +181,9 @@ def fit_trajectory(
     minimising the module's ``c(q)``, from ``q_init (T, nq)`` (e.g. per-frame :func:`jaxthrow.inverse_kinematics`).
 
     ``W``: marker weights ``()``, ``(n_markers,)`` or ``(T, n_markers)`` (e.g. ``1 / sigma^2``, m^-2), >= 0;
-    ``dt`` the frame
-    interval (s); ``lam`` ``()`` or ``(nq,)``, >= 0, the prior's weight per DOF (:func:`smoothness_weight`; 0: each
-    frame fitted alone, as per-frame IK); ``order`` the difference penalised (2: acceleration, 3: jerk), static.
+    ``dt`` the frame interval (s); ``lam`` ``()`` or ``(nq,)``, >= 0, the prior's weight per DOF
+    (:func:`smoothness_weight`; 0: each frame fitted alone, as per-frame IK); ``order`` the difference
+    penalised (2: acceleration, 3: jerk), static.
     At most ``iterations`` Levenberg-Marquardt steps, converged when the step is below ``tol`` in every DOF and
     frame. Jittable (one ``filter_jit`` inside) and ``jax.vmap``-able over trials (a ``while_loop``).
     """

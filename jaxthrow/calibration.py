@@ -12,7 +12,7 @@ bundled pitches that inflated the shoulder's internal-rotation speed by 10-30 %.
 
     C = sum_k sum_m w_m |x_m(q_k; theta) - X_km|^2 / sigma_x^2                    (the markers)
         + |s - s0|^2 / sigma_l^2 + sum_(l_u, l_f) (l - l0)^2 / sigma_l^2         (near the measured lengths)
-        + |(c, a) - (c0, a0)|^2 / sigma_c^2                                         (near the guessed anatomy)
+        + |(c, a_f) - (c0, a_f0)|^2 / sigma_c^2 + |a_p - a_p0|^2 / sigma_p^2     (near the guessed anatomy)
         + sum_m |o_m - o_m0|^2 / sigma_o^2                                         (near the guessed offsets)
 
 is minimised by Levenberg-Marquardt over everything at once. Its normal equations are reduced to ``theta`` by

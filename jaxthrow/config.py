@@ -37,9 +37,9 @@ Sections and keys (defaults in brackets):
     (the markers' low-pass bends their paths through fast turns, so that no rigid pose fits them: on the
     synthetic pitch at 200 Hz with 1 mm noise this falsely raises shoulder_ED's peak speed from 98 to
     ~760 deg/s; filtering the angles instead keeps it at 89-106 deg/s). The grid must reach well above the
-    signal: with the 30 Hz grid common at
-    lower rates, the noise line of a fast hand marker at 200 Hz still holds signal and the cutoff falls to
-    ~11 Hz (measured on the synthetic pitch; "auto" gives 14-22 Hz, the paper reports 14.1 and 20.1 Hz).
+    signal: with the 30 Hz grid common at lower rates, the noise line of a fast hand marker at 200 Hz still
+    holds signal and the cutoff falls to ~11 Hz (measured on the synthetic pitch; "auto" gives 14-22 Hz, the
+    paper reports 14.1 and 20.1 Hz).
 ``[resample]``
     ``rate_hz`` [2000.0]: the not-a-knot spline's output rate (the paper: 200 -> 2000 Hz).
 ``[release]``
@@ -63,8 +63,8 @@ Sections and keys (defaults in brackets):
     ``frames`` [60]: grid frames, evenly spaced over the window, fitted with the subject's lengths, shoulder
     centre, elbow anatomy and marker offsets; ``iterations`` [100]; the prior's standard deviations:
     ``marker_sd_mm`` [10] (a weight-1 marker's misfit: noise and skin motion), ``length_sd_mm`` [10] (shoulder
-    centre and arm lengths about the virtual markers' values), ``angle_sd_deg`` [10] (the elbow's axes and
-    carrying angle about a hinge normal to the humerus), ``offset_sd_mm`` [10] (each offset about its guess),
+    centre and arm lengths about the virtual markers' values), ``angle_sd_deg`` [10] (the elbow's carrying
+    angle and flexion axis about a hinge normal to the humerus), ``offset_sd_mm`` [10] (each offset about its guess),
     ``pronation_sd_deg`` [10] (the pronation axis's tilt from the forearm's long axis: smaller keeps the elbow
     angle right on real pitches, at a cost in the humerus's twist; docs/architecture.md).
 ``[checks]`` (plausibility of each trial, :mod:`jaxthrow.checks`; a trial outside them fails, naming the key)
@@ -158,7 +158,7 @@ class Config:
     )
     marker_sd_mm: float = _f("calibration", "a weight-1 marker's expected misfit (mm)", 10.0)
     length_sd_mm: float = _f("calibration", "shoulder centre and arm lengths about the measured (mm)", 10.0)
-    angle_sd_deg: float = _f("calibration", "elbow axes and carrying angle about a plain hinge (deg)", 10.0)
+    angle_sd_deg: float = _f("calibration", "carrying angle and flexion axis about a plain hinge (deg)", 10.0)
     offset_sd_mm: float = _f("calibration", "marker offsets about their guesses (mm)", 10.0)
     pronation_sd_deg: float = _f("calibration", "pronation axis about the forearm's long axis (deg)", 10.0)
     metadata_file: str = _f("metadata", "column: the trial's file name or stem", "filename_new", key="file")

@@ -90,9 +90,8 @@ def hirashima2008(
     ``sex``, scaled by :func:`jaxthrow.bsip.scale_segment` to ``body_mass`` (kg) and the lengths, with the
     endpoint definitions the markers measure (SJC->EJC, EJC->WJC, WJC->MET3, trunk SUPR->MIDH scaled to ``h``
     with its CoM measured from T-LOW up the trunk; see :data:`jaxthrow.bsip.SEGMENT_ENDPOINTS`). The ball
-    (``ball_mass`` kg, ``None``
-    after release) is a point mass at ``ball_offset`` in the hand frame, a segment of its own on the hand's
-    body.
+    (``ball_mass`` kg, ``None`` after release) is a point mass at ``ball_offset`` in the hand frame, a segment of
+    its own on the hand's body.
     ``shoulder_position`` (3,): the shoulder joint centre in the trunk frame (m), in place of
     ``(0, -shoulder_offset, h)`` (a calibrated subject's, :mod:`jaxthrow.calibration`); the trunk's length
     for its segment parameters is then its vertical component. ``carrying_angle`` (rad): the forearm's long

@@ -136,9 +136,8 @@ def residual_cutoff(x, fs: float, fc_grid=None, order: int = DEFAULT_ORDER, fit_
     residual analysis (Winter 2009, Biomechanics and Motor Control of Human Movement, Sec. 3.4.4.3).
 
     ``R(fc) = sqrt(mean_t,j (x_tj - filtfilt(x, fc)_tj)^2)`` (mean over time and coordinates) on ``fc_grid``
-    (Hz, increasing, below
-    ``fs / 2``; default 1 to 30 Hz in 0.5 Hz steps). Noise line: the least-squares line through
-    ``(fc, R(fc))`` for the grid points ``fc >= fit_from`` (default: the middle of the grid, so its
+    (Hz, increasing, below ``fs / 2``; default 1 to 30 Hz in 0.5 Hz steps). Noise line: the least-squares line
+    through ``(fc, R(fc))`` for the grid points ``fc >= fit_from`` (default: the middle of the grid, so its
     upper half, 15.5 to 30 Hz by default), where only noise is left to remove and ``R`` falls
     linearly; its intercept at 0 Hz, ``a``, estimates the rms of the noise (for white noise of
     standard deviation sigma, ``R(fc) ~ sigma sqrt(1 - k fc / (fs / 2))`` with
