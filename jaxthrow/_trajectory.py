@@ -1,6 +1,7 @@
 """Whole-trajectory inverse kinematics: all frames in one least-squares fit with a smoothness prior.
 
     minimise  c(q) = sum_k sum_m w_km |x_m(q_k) - X_km|^2  +  sum_k (D^d q)_k^T diag(lam) (D^d q)_k
+                     (+ sum_k q_k^T diag(cw) q_k: optional coordinate weights, as in jaxthrow.ik)
 
 over ``q (T, nq)``, ``x(q) = marker_positions(model, q)``, ``(D^d q)_k = dt^-d sum_j (-1)^(d-j) C(d, j) q_(k+j)``
 (``k = 0 .. T-d-1``) the d-th finite difference (d = 2: acceleration, 3: jerk) and ``lam (nq,)`` (or a scalar) its
@@ -128,14 +129,14 @@ class TrajectoryFit(NamedTuple):
 
 
 @eqx.filter_jit
-def _fit(model: Model, X, W, q, dt, lam, order: int, iterations: int, tol: float) -> TrajectoryFit:
+def _fit(model: Model, X, W, q, dt, lam, order: int, iterations: int, tol: float, cw) -> TrajectoryFit:
     T, nq = q.shape
     Pd, Po = (jnp.asarray(a) for a in difference_bands(T, order))
     lam_dt = lam / dt ** (2 * order)
     sw = jnp.sqrt(W)[:, :, None]
 
     def residual(qk, x, s):
-        return (s * (marker_positions(model, qk) - x)).ravel()
+        return jnp.concatenate([(s * (marker_positions(model, qk) - x)).ravel(), jnp.sqrt(cw) * qk])
 
     res = jax.vmap(residual)
     jac = jax.vmap(jax.jacfwd(residual))
@@ -176,6 +177,7 @@ def fit_trajectory(
     order: int = 2,
     iterations: int = ITERATIONS,
     tol: float = TOL,
+    coordinate_weights=None,
 ) -> TrajectoryFit:
     """Joint angles ``q (T, nq)`` of all frames of ``X (T, n_markers, 3)`` (m, ``model.marker_names`` order) at once,
     minimising the module's ``c(q)``, from ``q_init (T, nq)`` (e.g. per-frame :func:`jaxthrow.inverse_kinematics`).
@@ -185,7 +187,8 @@ def fit_trajectory(
     (:func:`smoothness_weight`; 0: each frame fitted alone, as per-frame IK); ``order`` the difference
     penalised (2: acceleration, 3: jerk), static.
     At most ``iterations`` Levenberg-Marquardt steps, converged when the step is below ``tol`` in every DOF and
-    frame. Jittable (one ``filter_jit`` inside) and ``jax.vmap``-able over trials (a ``while_loop``).
+    frame. ``coordinate_weights (nq,)``: those of :func:`jaxthrow.inverse_kinematics` (default none). Jittable
+    (one ``filter_jit`` inside) and ``jax.vmap``-able over trials (a ``while_loop``).
     """
     fn = "fit_trajectory"
     nm = len(model.marker_names)
@@ -214,7 +217,10 @@ def fit_trajectory(
     W = _guards.error_if(W, (W < 0).any() | jnp.isnan(W).any(), f"{fn}: W must be finite and >= 0")
     lam = _guards.error_if(lam, (lam < 0).any() | jnp.isnan(lam).any(), f"{fn}: lam must be finite and >= 0")
     dt = _guards.error_if(dt, ~(dt > 0), f"{fn}: dt must be > 0 s")
-    return _fit(model, X, W, q, dt, lam, order, iterations, tol)
+    cw = jnp.zeros(model.nq) if coordinate_weights is None else jnp.asarray(coordinate_weights, jnp.float64)
+    if cw.shape != (model.nq,):
+        raise ValueError(f"{fn}: coordinate_weights have shape {cw.shape}, expected ({model.nq},)")
+    return _fit(model, X, W, q, dt, lam, order, iterations, tol, cw)
 
 
 def whittaker_weight(fc, fs, order: int = 2):

@@ -14,14 +14,15 @@ bundled pitches that inflated the shoulder's internal-rotation speed by 10-30 %.
         + |s - s0|^2 / sigma_l^2 + sum_(l_u, l_f) (l - l0)^2 / sigma_l^2         (near the measured lengths)
         + |(c, a_f) - (c0, a_f0)|^2 / sigma_c^2 + |a_p - a_p0|^2 / sigma_p^2     (near the guessed anatomy)
         + sum_m |o_m - o_m0|^2 / sigma_o^2                                         (near the guessed offsets)
+        + sum_k sum_j q_kj^2 / sigma_j^2                     (a DOF held near 0, optional: the elbow's varus)
 
 is minimised by Levenberg-Marquardt over everything at once. Its normal equations are reduced to ``theta`` by
-the Schur complement of the per-frame blocks: with ``A_k = J_qk^T J_qk`` (13 x 13), ``B_k = J_qk^T J_theta,k``
+the Schur complement of the per-frame blocks: with ``A_k = J_qk^T J_qk`` (nq x nq), ``B_k = J_qk^T J_theta,k``
 and ``C = sum_k J_theta,k^T J_theta,k`` + the prior,
 
     (C - sum_k B_k^T A_k^-1 B_k) d_theta = -g_theta + sum_k B_k^T A_k^-1 g_k,   d_q_k = -A_k^-1 (g_k + B_k d_theta),
 
-so a step costs ``K`` solves of 13 x 13 and one of the size of ``theta``. The priors fix what the markers leave
+so a step costs ``K`` solves of nq x nq and one of the size of ``theta``. The priors fix what the markers leave
 free: a marker set rigid with the trunk does not say where the trunk frame's origin is (the offsets and ``s``
 can move together), so those directions stay at their guesses.
 
@@ -53,13 +54,15 @@ class Prior(NamedTuple):
     1 (noise and skin motion), ``length`` (m) of the shoulder centre and the two arm lengths about their
     measured values, ``angle`` (rad) of the carrying angle and the flexion axis's tilt about their guesses,
     ``offset (nm, 3)`` (m) of each coordinate of each marker's offset about its guess, ``pronation`` (rad) of
-    the pronation axis's two tilts from the forearm's long axis (``None``: ``angle``)."""
+    the pronation axis's two tilts from the forearm's long axis (``None``: ``angle``), ``coordinate (nq,)`` (rad or
+    m) of each frame's DOFs about 0 (``inf``: free; ``None``: all free)."""
 
     marker: float
     length: float
     angle: float
     offset: jnp.ndarray
     pronation: float | None = None
+    coordinate: jnp.ndarray | None = None
 
 
 class Calibration(NamedTuple):
@@ -131,9 +134,11 @@ def calibrate(model: Model, X, W, q_init, prior: Prior, iterations: int = ITERAT
         [jnp.full(5, prior.length), jnp.full(2, prior.angle), jnp.full(2, ps), jnp.ravel(prior.offset)]
     )
     sw = jnp.repeat(jnp.sqrt(jnp.asarray(W)) / prior.marker, 3)
+    held = jnp.zeros(model.nq) if prior.coordinate is None else 1.0 / jnp.asarray(prior.coordinate)
 
     def residual(q, theta, x):
-        return sw * (marker_positions(with_parameters(model, theta), q) - x).ravel()
+        r = sw * (marker_positions(with_parameters(model, theta), q) - x).ravel()
+        return jnp.concatenate([r, held * q])
 
     def cost(q, theta):
         r = jax.vmap(residual, in_axes=(0, None, 0))(q, theta, X)

@@ -58,15 +58,20 @@ Sections and keys (defaults in brackets):
     in one least-squares fit (:mod:`jaxthrow._trajectory`) from the per-frame fits, with a prior on the
     ``smoothing``-th difference of ``q`` [3: jerk; 2: acceleration] weighted from the markers' noise (estimated
     from the per-frame residual) so that each DOF is smoothed as a low-pass at the fitted markers' median
-    ``filter.cutoff_hz`` would be; ``iterations`` [50]: Levenberg-Marquardt steps per frame at most.
+    ``filter.cutoff_hz`` would be; ``iterations`` [50]: Levenberg-Marquardt steps per frame at most;
+    ``elbow_varus_sd_deg`` [5]: with lab markers, the elbow gets a third DOF, ``elbow_VV`` (a 14-DOF model),
+    held near the carrying angle by a prior of this standard deviation against a weight-1 marker's
+    ``calibration.marker_sd_mm``, in the calibration and the IK; 0: the 13-DOF model's two-DOF elbow, whose
+    forearm a real forearm's markers cannot follow without twisting the humerus (docs/architecture.md, *The
+    elbow's third freedom*).
 ``[calibration]`` (with lab markers; :mod:`jaxthrow.calibration`)
     ``frames`` [60]: grid frames, evenly spaced over the window, fitted with the subject's lengths, shoulder
     centre, elbow anatomy and marker offsets; ``iterations`` [100]; the prior's standard deviations:
     ``marker_sd_mm`` [10] (a weight-1 marker's misfit: noise and skin motion), ``length_sd_mm`` [10] (shoulder
     centre and arm lengths about the virtual markers' values), ``angle_sd_deg`` [10] (the elbow's carrying
     angle and flexion axis about a hinge normal to the humerus), ``offset_sd_mm`` [10] (each offset about its guess),
-    ``pronation_sd_deg`` [10] (the pronation axis's tilt from the forearm's long axis: smaller keeps the elbow
-    angle right on real pitches, at a cost in the humerus's twist; docs/architecture.md).
+    ``pronation_sd_deg`` [2] (the pronation axis's tilt from the forearm's long axis; with a two-DOF elbow,
+    10 let the tilt stand in for the missing third DOF and carry the elbow's flexion; docs/architecture.md).
 ``[checks]`` (plausibility of each trial, :mod:`jaxthrow.checks`; a trial outside them fails, naming the key)
     ``[low, high]`` ranges: ``body_mass_kg`` [30, 200], ``height_m`` [1.2, 2.3] (where the trial's metadata has
     it), the median segment lengths over the window from the virtual markers (m): ``trunk_length_m`` (T-LOW ->
@@ -150,6 +155,9 @@ class Config:
         key="smoothing",
     )
     iterations: int = _f("ik", "Levenberg-Marquardt steps per frame at most", 50)
+    elbow_varus_sd_deg: float = _f(
+        "ik", "with lab markers: the elbow's varus DOF about the carrying angle (deg; 0: no such DOF)", 5.0
+    )
     calibration_frames: int = _f(
         "calibration", "frames fitted with the subject's parameters", 60, key="frames"
     )
@@ -160,7 +168,7 @@ class Config:
     length_sd_mm: float = _f("calibration", "shoulder centre and arm lengths about the measured (mm)", 10.0)
     angle_sd_deg: float = _f("calibration", "carrying angle and flexion axis about a plain hinge (deg)", 10.0)
     offset_sd_mm: float = _f("calibration", "marker offsets about their guesses (mm)", 10.0)
-    pronation_sd_deg: float = _f("calibration", "pronation axis about the forearm's long axis (deg)", 10.0)
+    pronation_sd_deg: float = _f("calibration", "pronation axis about the forearm's long axis (deg)", 2.0)
     metadata_file: str = _f("metadata", "column: the trial's file name or stem", "filename_new", key="file")
     metadata_trial: str = _f("metadata", "column: the trial's name", "session_pitch", key="trial")
     metadata_body_mass_kg: str = _f(
@@ -268,6 +276,8 @@ class Config:
         for k in ("marker_sd_mm", "length_sd_mm", "angle_sd_deg", "offset_sd_mm", "pronation_sd_deg"):
             if not getattr(self, k) > 0:
                 raise e(f"calibration.{k} = {getattr(self, k)!r}, expected > 0")
+        if not self.elbow_varus_sd_deg >= 0:
+            raise e(f"ik.elbow_varus_sd_deg = {self.elbow_varus_sd_deg!r}, expected >= 0 (0: no varus DOF)")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if f.metadata["section"] == "checks" and isinstance(v, (tuple, list)):

@@ -1,6 +1,7 @@
 """Inverse kinematics: joint angles from markers, frame by frame, by a weighted least-squares fit.
 
-At each frame ``k`` the pose minimises ``sum_m w_m |x_m(q) - X_km|^2`` over all DOFs at once, with
+At each frame ``k`` the pose minimises ``sum_m w_m |x_m(q) - X_km|^2 + sum_j c_j q_j^2`` over all DOFs at once
+(``c``: optional coordinate weights, a prior holding a DOF near 0, as OpenSim's coordinate tasks), with
 ``x(q) = marker_positions(model, q)``, by Levenberg-Marquardt (Marquardt's diagonal scaling, Jacobian by
 ``jax.jacfwd``) inside a ``lax.while_loop``; a ``lax.scan`` over the frames starts each frame at the
 previous frame's solution, so that angles stay continuous (no 2 pi jumps) through fast rotations.
@@ -8,7 +9,7 @@ previous frame's solution, so that angles stay continuous (no 2 pi jumps) throug
 Gradients with respect to the markers (and weights) are taken by implicit differentiation at the optimum:
 the per-frame solve sits in ``jax.lax.custom_root`` on the stationarity condition ``J^T W r = 0``, whose
 tangent system is the normal equations ``(J^T W J + sum_m w_m r_m . d2x_m/dq2) dq = -d(J^T W r)``
-(Gauss-Newton's ``J^T W J`` plus the residual's curvature, which vanishes for exact markers), a 13 x 13 solve.
+(Gauss-Newton's ``J^T W J`` plus the residual's curvature, which vanishes for exact markers), an nq x nq solve.
 The loop itself is never differentiated.
 """
 
@@ -99,22 +100,28 @@ def levenberg_marquardt(residual, q, iterations: int = ITERATIONS, tol: float = 
 
 
 def _tangent_solve(g, y):
-    """Solve the linearized stationarity condition ``g(x) = y`` (``g``: its 13 x 13 Hessian)."""
+    """Solve the linearized stationarity condition ``g(x) = y`` (``g``: its nq x nq Hessian)."""
     return jnp.linalg.solve(jax.jacfwd(g)(y), y)
 
 
-def solve_frame(model: Model, x, w, q_init, iterations: int = ITERATIONS, tol: float = TOL):
-    """One frame's fit of markers ``x (n_markers, 3)`` with weights ``w (n_markers,)`` from ``q_init (nq,)``.
+def solve_frame(model: Model, x, w, q_init, iterations: int = ITERATIONS, tol: float = TOL, c=None):
+    """One frame's fit of markers ``x (n_markers, 3)`` with weights ``w (n_markers,)`` from ``q_init (nq,)``,
+    and coordinate weights ``c (nq,)`` (m^2 per rad^2 or per m^2; default none).
 
     Returns ``(q (nq,), steps (), converged ())``; ``q`` is differentiable in ``x`` and ``w`` (implicit).
     """
     sw = jnp.sqrt(w)[:, None]
+    c = jnp.zeros(model.nq) if c is None else c
 
     def residual(q):
-        return (sw * (marker_positions(model, q) - x)).ravel()
+        return jnp.concatenate([(sw * (marker_positions(model, q) - x)).ravel(), jnp.sqrt(c) * q])
 
     def stationarity(q):  # J^T W r, with w outside the square root (differentiable at w = 0)
-        return jax.grad(lambda q: 0.5 * jnp.sum(w * jnp.sum((marker_positions(model, q) - x) ** 2, 1)))(q)
+        def cost(q):
+            markers = jnp.sum(w * jnp.sum((marker_positions(model, q) - x) ** 2, 1))
+            return 0.5 * (markers + jnp.sum(c * q**2))
+
+        return jax.grad(cost)(q)
 
     def solve(_, q):
         q, k, ok = levenberg_marquardt(residual, q, iterations, tol)
@@ -125,10 +132,10 @@ def solve_frame(model: Model, x, w, q_init, iterations: int = ITERATIONS, tol: f
 
 
 @eqx.filter_jit
-def _fit(model: Model, X, W, q0, iterations: int, tol: float) -> IKResult:
+def _fit(model: Model, X, W, q0, iterations: int, tol: float, c=None) -> IKResult:
     def frame(q, xw):
         x, w = xw
-        q, k, ok = solve_frame(model, x, w, q, iterations, tol)
+        q, k, ok = solve_frame(model, x, w, q, iterations, tol, c)
         e = 1e3 * jnp.linalg.norm(marker_positions(model, q) - x, axis=1)
         return q, IKResult(q, e, ok, k)
 
@@ -156,7 +163,7 @@ def _columns(*c):
 
 
 def initial_poses(model: Model, x: dict[str, np.ndarray]) -> np.ndarray:
-    """Analytic start poses ``(T, 13)`` of a fit from virtual markers ``x[name] (T, 3)``, unwrapped in time
+    """Analytic start poses ``(T, nq)`` of a fit from virtual markers ``x[name] (T, 3)``, unwrapped in time
     (each angle continuous from frame to frame, so that frames fitted apart stay on one branch).
 
     Trunk: origin T-LOW, Z towards T-UP, Y away from SHO; the shoulder from the upper arm (SHO -> ELB) and the
@@ -197,7 +204,7 @@ def initial_poses(model: Model, x: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def initial_pose(model: Model, x: dict[str, np.ndarray]) -> np.ndarray:
-    """The analytic start pose ``(13,)`` of a fit, from one frame of virtual markers ``x[name] (3,)``
+    """The analytic start pose ``(nq,)`` of a fit, from one frame of virtual markers ``x[name] (3,)``
     (:func:`initial_poses` of that frame)."""
     return initial_poses(model, x)[0]
 
@@ -210,6 +217,7 @@ def inverse_kinematics(
     iterations: int = ITERATIONS,
     tol: float = TOL,
     labels: Sequence[str] | None = None,
+    coordinate_weights=None,
 ) -> IKResult:
     """Joint angles of every frame of ``markers (T, n_markers, 3)`` (m, order of ``model.marker_names``).
 
@@ -220,7 +228,9 @@ def inverse_kinematics(
     interpolated), and the frames are solved all at once (``vmap``), not one after the other.
     ``labels``: the names of the columns of ``markers`` (e.g. ``trial.labels``), reordered to the model's.
     At most ``iterations`` Levenberg-Marquardt steps per frame, converged when the Gauss-Newton step is
-    below ``tol`` (rad or m) in every DOF.
+    below ``tol`` (rad or m) in every DOF. ``coordinate_weights (nq,)``: ``c`` of the module docstring, >= 0
+    (m^2 per rad^2: ``(sigma_marker / sigma_dof)^2`` holds a DOF to ``sigma_dof`` as a weight-1 marker is held to
+    ``sigma_marker``), default none.
     Differentiable in ``markers`` and ``weights``; ``jax.vmap`` over trials (pass ``q0`` then).
     """
     fn = "inverse_kinematics"
@@ -250,10 +260,16 @@ def inverse_kinematics(
     q0 = jnp.asarray(q0, dtype=jnp.float64)
     if q0.shape not in ((model.nq,), (T, model.nq)):
         raise ValueError(f"{fn}: q0 has shape {q0.shape}, expected ({model.nq},) or ({T}, {model.nq})")
+    c = None
+    if coordinate_weights is not None:
+        c = jnp.asarray(coordinate_weights, dtype=jnp.float64)
+        if c.shape != (model.nq,):
+            raise ValueError(f"{fn}: coordinate_weights have shape {c.shape}, expected ({model.nq},)")
+        c = _guards.error_if(c, (c < 0).any() | jnp.isnan(c).any(), f"{fn}: coordinate_weights must be >= 0")
     (x_bad, x_msg), (w_bad, w_msg) = input_checks(X, W)
     X = _guards.error_if(X, x_bad, x_msg)
     W = _guards.error_if(W, w_bad, w_msg)
-    return _fit(model, X, W, q0, iterations, tol)
+    return _fit(model, X, W, q0, iterations, tol, c)
 
 
 def input_checks(markers, weights):

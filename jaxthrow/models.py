@@ -20,6 +20,7 @@ shoulder_FE        horizontal flexion (arm moves forward)       +Z of the trunk
 shoulder_ED        elevation (arm moves up)                     -X, after FE
 shoulder_IE        internal rotation                            +Y (humerus long axis)
 elbow_EF           flexion (0 = fully extended)                 +Z of the upper arm
+elbow_VV           varus (forearm toward the body); optional    +X of the flexed upper arm, after EF
 elbow_PS           pronation                                    +Y (forearm long axis)
 wrist_FE           flexion (toward the palm)                    +Z of the forearm
 wrist_UR           ulnar deviation                              +X, after FE
@@ -30,8 +31,10 @@ tilt of +-90 deg, far outside a throw (< 45 deg). The shoulder is the sequence Z
 elevation, elevation, axial rotation) with the zero at 90 deg abduction: gimbal lock at
 ``shoulder_ED = +-90 deg`` (the humerus along the trunk's long axis, arm at the side or straight
 up), while a throw keeps abduction near 90 deg (``|shoulder_ED| < 40 deg``). The elbow and wrist
-are two-axis chains with no lock. External rotation is ``-shoulder_IE``: at the cocked position
-(forearm vertical) it is ~90 deg, at maximum external rotation 150-180 deg.
+are two-axis chains with no lock; ``elbow_varus=True`` adds ``elbow_VV`` between flexion and
+pronation (a 14-DOF model, for fits to lab markers: docs/architecture.md, *The elbow's third
+freedom*). External rotation is ``-shoulder_IE``: at the cocked position (forearm vertical) it is
+~90 deg, at maximum external rotation 150-180 deg.
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ HIRASHIMA_MARKERS = ("T-LOW", "T-UP", "SHO", "ELB", "WR-R", "WR-U", "MP")
 # The body (joint name) that carries each segment of the 13-DOF model: where a lab marker on that segment sits.
 SEGMENT_BODIES = {"trunk": "trunk_LR", "upper_arm": "shoulder_IE", "forearm": "elbow_PS", "hand": "wrist_UR"}
 BALL_MASS = 0.145
+ELBOW_VARUS = "elbow_VV"  # the optional third DOF of the elbow (hirashima2008's elbow_varus)
 
 
 def rot_x(a):
@@ -79,6 +83,7 @@ def hirashima2008(
     sex: str = "male",
     shoulder_position=None,
     carrying_angle: float = 0.0,
+    elbow_varus: bool = False,
 ) -> Model:
     """The 13-DOF throwing model (4 segments + ball) for a right-handed thrower.
 
@@ -97,7 +102,9 @@ def hirashima2008(
     for its segment parameters is then its vertical component. ``carrying_angle`` (rad): the forearm's long
     axis (and so its pronation axis, centre of mass and the wrist) tilted out of the plane normal to the
     flexion axis, toward the upper arm's +Z (lateral in the model's pose; 10-15 deg in adults):
-    the ``elbow_PS`` joint is placed at ``Rx(-carrying_angle)`` in the flexed upper arm.
+    the ``elbow_PS`` joint is placed at ``Rx(-carrying_angle)`` in the flexed upper arm. ``elbow_varus``: a
+    14th DOF, ``elbow_VV``, revolute about the flexed upper arm's +X between ``elbow_EF`` and ``elbow_PS``
+    (positive tilts the forearm toward -Z, against the carrying angle: varus), 0 at the carrying angle.
     Defaults: a typical adult pitcher (1.88 m, 88 kg), male, de Leva.
     """
     lengths = {
@@ -142,7 +149,8 @@ def hirashima2008(
         J("shoulder_ED", "shoulder_FE", REVOLUTE, (-1, 0, 0)),
         J("shoulder_IE", "shoulder_ED", REVOLUTE, (0, 1, 0)),
         J("elbow_EF", "shoulder_IE", REVOLUTE, (0, 0, 1), (0, -upper_arm_length, 0)),
-        J("elbow_PS", "elbow_EF", REVOLUTE, (0, 1, 0), rotation=carry),
+        *([J(ELBOW_VARUS, "elbow_EF", REVOLUTE, (1, 0, 0))] if elbow_varus else []),
+        J("elbow_PS", ELBOW_VARUS if elbow_varus else "elbow_EF", REVOLUTE, (0, 1, 0), rotation=carry),
         J("wrist_FE", "elbow_PS", REVOLUTE, (0, 0, 1), (0, -forearm_length, 0)),
         J("wrist_UR", "wrist_FE", REVOLUTE, (1, 0, 0)),
     ]
@@ -175,6 +183,7 @@ def hirashima2008_from_markers(
     ball_mass: float | None = BALL_MASS,
     ball_offset=(0.03, -0.10, 0.0),
     gravity=(0.0, 0.0, -9.80665),
+    elbow_varus: bool = False,
 ) -> Model:
     """The 13-DOF model of a subject from virtual-marker trajectories ``markers[name] (T, 3)``, metres, world.
 
@@ -227,6 +236,7 @@ def hirashima2008_from_markers(
         gravity=gravity,
         bsip=bsip,
         sex=sex,
+        elbow_varus=elbow_varus,
     )
 
 

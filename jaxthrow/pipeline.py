@@ -53,7 +53,7 @@ from .ik import initial_poses, input_checks, inverse_kinematics
 from .kinematics import BaseMotion, forward_kinematics, marker_positions
 from .mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
 from .model import Model, Point
-from .models import HIRASHIMA_MARKERS, hirashima2008, hirashima2008_from_markers, release_ball
+from .models import ELBOW_VARUS, HIRASHIMA_MARKERS, hirashima2008, hirashima2008_from_markers, release_ball
 from .results import Results, trial_dataset, trial_name
 from .signal import filtfilt, residual_cutoff, spline_eval, spline_fit
 from .simulate import marker_errors_mm, resimulate
@@ -78,7 +78,7 @@ class Prepared(NamedTuple):
     """One trial after stages 1-5 (NumPy): the measured markers on the analysis grid ``markers (T, nm, 3)`` (m,
     order of ``model.marker_names``: the seven virtual markers, then the lab markers), the subject ``model``,
     per-marker ``cutoff_hz (nm,)``, ``release_time_s`` (from the trial's first frame), ``handedness``,
-    ``body_mass_kg``, the IK's start ``q0`` (``(T, 13)`` every frame's, or ``(13,)`` the first frame's), the
+    ``body_mass_kg``, the IK's start ``q0`` (``(T, nq)`` every frame's, or ``(nq,)`` the first frame's), the
     markers' IK ``weights (nm,)``, the subject ``calibration`` (``None`` without lab markers) and ``driveline``,
     Driveline's three arm metrics from the lab markers (:func:`jaxthrow.isb.driveline_metrics`; ``None`` where
     the mapping lacks their markers), and the ``filled_gaps`` of the markers the mapping reads
@@ -246,7 +246,12 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     Xw = np.asarray(_resample(t, Xf, grid, where)[0])
     virtual = dict(zip(HIRASHIMA_MARKERS, np.moveaxis(Xw[:, :7], 1, 0)))
     model = hirashima2008_from_markers(
-        virtual, mass, bsip=config.bsip, sex=config.sex, ball_mass=config.ball_mass_kg
+        virtual,
+        mass,
+        bsip=config.bsip,
+        sex=config.sex,
+        ball_mass=config.ball_mass_kg,
+        elbow_varus=lab and config.elbow_varus_sd_deg > 0,
     )
     q0 = initial_poses(model, virtual)
     cal = None
@@ -332,14 +337,15 @@ def fill_and_place_gaps(trial: Trial, mp: MarkerMapping, hand: str | None, confi
 def calibrate_subject(
     model: Model, X, q_init, lab, t, config: Config, body_mass: float, where: str = "calibration"
 ):
-    """Stage 5's subject calibration: ``(model, q0 (T, 13), calibration)``.
+    """Stage 5's subject calibration: ``(model, q0 (T, nq), calibration)``.
 
-    ``model``: the subject's 13-DOF model from its virtual markers; ``X (T, 7 + nl, 3)`` the virtual, then the
-    lab markers on the grid ``t (T,)``; ``q_init (T, 13)`` start poses (:func:`jaxthrow.ik.initial_poses`);
-    ``lab``: the ``nl`` lab markers' :class:`jaxthrow.mapping.LabMarker` s; ``body_mass`` (kg). Each
-    coordinate of a lab marker's offset is its mapping's (held to ``GIVEN_OFFSET_SD``), or the mean of its
-    place in its body over the frames (weighted by ``sin^2`` of the elbow's
-    flexion, where the start poses' humeral twist, taken from the forearm's plane, is well defined). Then
+    ``model``: the subject's model from its virtual markers (13 DOFs, or 14 with ``elbow_VV``); ``X (T, 7 + nl,
+    3)`` the virtual, then the lab markers on the grid ``t (T,)``; ``q_init (T, nq)`` start poses
+    (:func:`jaxthrow.ik.initial_poses`); ``lab``: the ``nl`` lab markers' :class:`jaxthrow.mapping.LabMarker` s;
+    ``body_mass`` (kg). Each coordinate of a lab marker's offset is its mapping's (held to ``GIVEN_OFFSET_SD``),
+    or the mean of its place in its body over the frames (weighted by ``sin^2`` of the elbow's flexion, where
+    the start poses' humeral twist, taken from the forearm's plane, is well defined). ``elbow_VV``, where the
+    model has it, is held to ``ik.elbow_varus_sd_deg`` in every frame. Then
     :func:`jaxthrow.calibration.calibrate` on ``calibration.frames`` frames evenly spaced over the grid, and the
     model rebuilt at the calibrated lengths (its segment parameters scaled to them), with the calibrated elbow
     axes and offsets. ``q0``: the calibration's poses, splined onto the grid. ``ValueError`` naming ``where``
@@ -358,12 +364,16 @@ def calibrate_subject(
     guess = eqx.tree_at(lambda m: m.marker_offset, guess, jnp.asarray(offset))
     weights = np.array([0.0] * 7 + [m.weight for m in lab])
     idx = np.unique(np.linspace(0, len(t) - 1, config.calibration_frames).round().astype(int))
+    held = np.full(model.nq, np.inf)
+    if ELBOW_VARUS in model.dof_names:
+        held[model.dof_index(ELBOW_VARUS)] = np.deg2rad(config.elbow_varus_sd_deg)
     prior = calibration.Prior(
         1e-3 * config.marker_sd_mm,
         1e-3 * config.length_sd_mm,
         np.deg2rad(config.angle_sd_deg),
         sd,
         np.deg2rad(config.pronation_sd_deg),
+        held,
     )
     n = config.calibration_iterations
 
@@ -397,6 +407,7 @@ def calibrate_subject(
         ball_mass=config.ball_mass_kg,
         bsip=config.bsip,
         sex=config.sex,
+        elbow_varus=ELBOW_VARUS in model.dof_names,
     ).with_markers(lab_points)
     theta = np.array(calibration.parameters(fresh))
     theta[: calibration.N_SUBJECT] = np.asarray(calibration.parameters(cal.model))[: calibration.N_SUBJECT]
@@ -507,15 +518,17 @@ def _index(t0: float, rate: float, x: float) -> int:
     return int(round((x - t0) * rate))
 
 
-def _trajectory_ik(model: Model, X, W, q, fc, rate: float, order: int):
+def _trajectory_ik(model: Model, X, W, q, fc, rate: float, order: int, c=None):
     """``ik.method = "trajectory"``: one fit of all frames of the unfiltered markers ``X`` from the per-frame
     fits ``q``, the prior's weight from the markers' noise (:func:`jaxthrow._trajectory.marker_noise` of ``q``)
-    and the median cutoff of the fitted markers ``fc (nm,)``. Returns the fit and each frame's residual (mm)."""
+    and the median cutoff of the fitted markers ``fc (nm,)``, the coordinate weights ``c (nq,)`` of the per-frame
+    fit (or ``None``). Returns the fit and each frame's residual (mm)."""
     fitted = W > 0
     fc = jnp.nanmedian(jnp.where(fitted, fc, jnp.nan))
     sigma = _trajectory.marker_noise(model, X, q, W)
     lam = _trajectory.smoothness_weight(model, q, sigma, fc, rate, order, W)
-    fit = _trajectory.fit_trajectory(model, X, W / sigma**2, q, 1.0 / rate, lam, order)
+    cw = None if c is None else c / sigma**2
+    fit = _trajectory.fit_trajectory(model, X, W / sigma**2, q, 1.0 / rate, lam, order, coordinate_weights=cw)
     residual = 1e3 * jnp.linalg.norm(jax.vmap(lambda q: marker_positions(model, q))(fit.q) - X, axis=-1)
     return fit, residual
 
@@ -525,7 +538,8 @@ class Statics(NamedTuple):
     (s from release), the integrals' and the re-simulation's starts (s), IK's ``iterations``, ``q_cutoff`` (Hz:
     the low-pass of the joint coordinates after IK; 0: none, the markers were filtered) and the filter's
     ``order``, ``ik.method`` and, for ``"trajectory"``, the ``smoothing`` difference its prior penalises and the
-    ``margin`` frames its markers span either side of the window."""
+    ``margin`` frames its markers span either side of the window; ``varus_weight``, the IK's coordinate weight
+    of ``elbow_VV`` where the model has it (:func:`varus_weight`)."""
 
     t0: float
     rate: float
@@ -537,17 +551,22 @@ class Statics(NamedTuple):
     method: str
     smoothing: int
     margin: int
+    varus_weight: float
 
 
 def _core(model: Model, X, q0, W, fc, st: Statics) -> Analysis:
     """Stages 6-8 (``st``: :class:`Statics`) of the markers ``X (T + 2 margin, nm, 3)`` weighted ``W (nm,)`` from
     ``q0`` (:class:`Prepared`); with ``ik.method = "trajectory"`` the markers are unfiltered and their cutoffs
     ``fc (nm,)`` set the prior."""
-    t0, rate, integral_start, resim_start, iterations, q_cutoff, order, method, smoothing, margin = st
-    ik = inverse_kinematics(model, X, weights=W, q0=q0, iterations=iterations)
+    t0, rate, integral_start, resim_start, iterations, q_cutoff, order, method, smoothing, margin, vv = st
+    c = None
+    if ELBOW_VARUS in model.dof_names:
+        c = np.zeros(model.nq)
+        c[model.dof_index(ELBOW_VARUS)] = vv
+    ik = inverse_kinematics(model, X, weights=W, q0=q0, iterations=iterations, coordinate_weights=c)
     q, residual, converged, iters = ik.q, ik.residual_mm, ik.converged, ik.iterations
     if method == "trajectory":
-        fit, residual = _trajectory_ik(model, X, W, q, fc, rate, smoothing)
+        fit, residual = _trajectory_ik(model, X, W, q, fc, rate, smoothing, c)
         q, converged = fit.q, converged & fit.converged
     if margin:
         X, q, residual, converged, iters = (a[margin:-margin] for a in (X, q, residual, converged, iters))
@@ -625,6 +644,13 @@ def _run_batch(args: tuple, static: Statics, known) -> tuple[Analysis, _guards.F
     return Analysis(*outs), flags
 
 
+def varus_weight(config: Config) -> float:
+    """The coordinate weight (m^2 per rad^2) that holds ``elbow_VV`` to ``ik.elbow_varus_sd_deg`` as a weight-1
+    marker is held to ``calibration.marker_sd_mm``; 0 without the DOF."""
+    sd = np.deg2rad(config.elbow_varus_sd_deg)
+    return float((1e-3 * config.marker_sd_mm / sd) ** 2) if sd > 0 else 0.0
+
+
 def _statics(config: Config) -> Statics:
     """:class:`Statics` of ``config`` (they change the compiled program)."""
     q_cutoff = float(config.cutoff_hz) if config.domain == "angles" else 0.0
@@ -639,6 +665,7 @@ def _statics(config: Config) -> Statics:
         config.ik_method,
         config.ik_smoothing,
         margin_frames(config),
+        varus_weight(config),
     )
 
 

@@ -29,7 +29,7 @@ TRANSLATIONS = ("trunk_FB", "trunk_UD", "trunk_RL")
 TRUNK = ("trunk_FB", "trunk_UD", "trunk_RL", "trunk_PA", "trunk_LM", "trunk_LR")
 JOINT_DOFS = {
     "shoulder": ("shoulder_FE", "shoulder_ED", "shoulder_IE"),
-    "elbow": ("elbow_EF", "elbow_PS"),
+    "elbow": ("elbow_EF", "elbow_VV", "elbow_PS"),
     "wrist": ("wrist_FE", "wrist_UR"),
 }
 DOF_TITLES = {
@@ -43,6 +43,7 @@ DOF_TITLES = {
     "shoulder_ED": "shoulder elevation/depression",
     "shoulder_IE": "shoulder internal/external rotation",
     "elbow_EF": "elbow extension/flexion",
+    "elbow_VV": "elbow varus/valgus",
     "elbow_PS": "elbow pronation/supination",
     "wrist_FE": "wrist flexion/extension",
     "wrist_UR": "wrist ulnar/radial deviation",
@@ -59,6 +60,7 @@ SIGNS = {
     "shoulder_ED": ("elevation", "depression"),
     "shoulder_IE": ("internal rotation", "external rotation"),
     "elbow_EF": ("flexion", "extension"),
+    "elbow_VV": ("varus", "valgus"),
     "elbow_PS": ("pronation", "supination"),
     "wrist_FE": ("flexion", "extension"),
     "wrist_UR": ("ulnar deviation", "radial deviation"),
@@ -91,6 +93,7 @@ SOURCE_STYLES = {
     "shoulder_ED": ("#e0301e", ":"),
     "shoulder_FE": ("#e0301e", "--"),
     "elbow_EF": ("#2ca02c", "-"),
+    "elbow_VV": ("#2ca02c", "-."),
     "elbow_PS": ("#2ca02c", ":"),
     "wrist_FE": ("#1f4fd8", ":"),
     "wrist_UR": ("#1f4fd8", "--"),

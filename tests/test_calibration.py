@@ -106,7 +106,8 @@ def _offset_errors_mm(truth, ds):
 
 def test_exact_markers_recover_the_kinematics_the_loads_and_the_subject(truth, exact):
     """Noise-free lab markers, RFIN's place on the hand known (``known_hand``): issue 14's bars, peak speeds and
-    moments within 5 % and max ER within 3 deg (measured: moments -2.2 and -2.4 %); the calibrated upper arm
+    moments within 5 % and max ER within 3 deg (measured: moments -1.9 and -1.3 %, max ER +2.5 deg); the
+    calibrated upper arm
     and forearm within 2 mm; the trunk's offsets within 3 mm, the arm's within 5 mm and the shoulder centre
     within 8 mm (trunk and shoulder after aligning the frames: see _offset_errors_mm); the carrying angle near
     the true 12 deg. With the bundled mapping (RFIN on the hand's axis) the same markers give wrist_FE
@@ -128,7 +129,8 @@ def test_exact_markers_recover_the_kinematics_the_loads_and_the_subject(truth, e
 
 def test_noisy_markers_with_skin_motion(truth, noisy):
     """1 mm noise and 2 mm of skin motion at 360 Hz (40 Hz low-pass; RFIN's place known): what holds (measured:
-    IR velocity +3.7 %, elbow extension -2.9 %, max ER +0.5 deg; the moments' 5 % bar is below)."""
+    IR velocity +2.3 %, elbow extension -4.0 %, max ER +2.7 deg, +2.0 to +3.2 over seeds 1-4: the elbow's varus DOF
+    leaves the humerus's twist at 90 deg of flexion to the epicondyles; the moments' 5 % bar is below)."""
     _, res = noisy
     ds = res[0]
     e = _errors(truth, res)
@@ -153,7 +155,7 @@ def test_exact_markers_offsets_issue_bar(truth, exact):
 @pytest.mark.xfail(
     strict=True,
     reason="not reached with 1 mm noise and 2 mm skin motion (40 Hz low-pass, per-frame "
-    "IK, RFIN's place known): varus and IR moment peaks -7.1 and -6.5 % (the speeds within 3.7 %)",
+    "IK, RFIN's place known): varus and IR moment peaks -7.0 and -4.6 % (the speeds within 4.0 %)",
 )
 def test_noisy_markers_issue_bars(truth, noisy):
     _assert_issue_bars(truth, noisy[1])

@@ -168,3 +168,76 @@ def test_release_ball_removes_its_mass_only():
     np.testing.assert_array_equal(
         jt.models.release_ball(with_ball, False).segment_mass, with_ball.segment_mass
     )
+
+
+def test_elbow_varus_dof_at_zero_is_the_13_dof_model_and_its_torque_is_the_varus_moment():
+    """``hirashima2008(elbow_varus=True)``: with ``elbow_VV`` at 0 (still or moving in the other DOFs) the markers,
+    the mass matrix (less VV's row and column) and the other DOFs' torques are the 13-DOF model's; in any motion
+    VV's torque is the clinical varus moment (its axis is the joint coordinate system's floating axis, the
+    flexion axis x the forearm's long axis, for a flexion axis normal to the humerus)."""
+    import jax.numpy as jnp
+
+    m13 = jt.models.hirashima2008(carrying_angle=0.2)
+    m14 = jt.models.hirashima2008(carrying_angle=0.2, elbow_varus=True)
+    vv = m14.dof_index(jt.models.ELBOW_VARUS)
+    assert m14.nq == 14 and m14.dof_names[vv - 1] == "elbow_EF" and m14.dof_names[vv + 1] == "elbow_PS"
+    keep = np.array([k for k in range(14) if k != vv])
+    q, qd, qdd = jt.models.sample_state(m13)
+
+    def widen(x, v=0.0):
+        return np.insert(x, vv, v)
+
+    np.testing.assert_allclose(
+        jt.marker_positions(m14, widen(q)), jt.marker_positions(m13, q), rtol=0, atol=1e-14
+    )
+    M14 = np.asarray(jt.crba(m14, widen(q)))
+    np.testing.assert_allclose(M14[np.ix_(keep, keep)], jt.crba(m13, q), rtol=1e-12, atol=1e-12)
+    tau14 = np.asarray(jt.rnea(m14, widen(q), widen(qd), widen(qdd)))
+    np.testing.assert_allclose(tau14[keep], jt.rnea(m13, q, qd, qdd), rtol=1e-11, atol=1e-9)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        a, b, c = widen(q, 0.1), widen(qd, 3.0), widen(qdd, -400.0)
+        a, b, c = a + rng.normal(0, 0.1, 14), b + rng.normal(0, 2, 14), c + rng.normal(0, 100, 14)
+        tau = jt.rnea(m14, a, b, c)
+        varus = jt.clinical_moments(m14, jnp.asarray(a), jnp.asarray(b), jnp.asarray(c))[0]
+        assert abs(float(tau[vv])) > 1.0
+        assert float(varus) == pytest.approx(float(tau[vv]), rel=1e-10)
+
+
+def test_ik_coordinate_weights_hold_a_dof_at_the_stationary_point():
+    """``inverse_kinematics(coordinate_weights=c)``: at the solution the cost's gradient, ``J^T W r + c q``, is
+    zero (an identity independent of the solver); with the 14-DOF model and markers that only a varus explains
+    (the 13-DOF forearm turned 6 deg about the flexed upper arm's X), ``elbow_VV`` is 6 deg without the
+    prior, and shrinks as ``c`` grows."""
+    import jax
+    import jax.numpy as jnp
+
+    m14 = jt.models.hirashima2008(elbow_varus=True).with_markers(
+        [
+            jt.Point("RELB", "shoulder_IE", (0.0, -0.30, 0.04)),
+            jt.Point("RMELB", "shoulder_IE", (0.0, -0.30, -0.04)),
+        ]
+    )
+    vv = m14.dof_index(jt.models.ELBOW_VARUS)
+    q, _, _ = jt.models.sample_state(jt.models.hirashima2008())
+    truth = np.insert(q, vv, np.deg2rad(6.0))
+    X = np.asarray(jt.marker_positions(m14, truth))[None]
+    W = np.ones(X.shape[1])
+    start = np.insert(q, vv, 0.0) + 0.02
+    fits = {}
+    for c in (0.0, 1e-4, 1e-2):
+        cw = np.zeros(14)
+        cw[vv] = c
+        r = jt.inverse_kinematics(m14, X, W, q0=start, coordinate_weights=cw)
+        qs = np.asarray(r.q[0])
+
+        def cost(x, cw=cw):
+            return 0.5 * jnp.sum((jt.marker_positions(m14, x) - X[0]) ** 2) + 0.5 * jnp.sum(cw * x**2)
+
+        grad = jax.grad(cost)(jnp.asarray(qs))
+        assert bool(r.converged[0]) and np.max(np.abs(grad)) < 1e-10, (c, grad)
+        fits[c] = np.degrees(qs[vv])
+    assert fits[0.0] == pytest.approx(6.0, abs=1e-6)
+    assert 0.0 < fits[1e-2] < fits[1e-4] < 6.0, fits
+    with pytest.raises(ValueError, match=r"coordinate_weights have shape \(13,\), expected \(14,\)"):
+        jt.inverse_kinematics(m14, X, W, q0=start, coordinate_weights=np.zeros(13))

@@ -171,9 +171,20 @@ def test_real_pitches_default_configuration(real):
     assert abs(np.median(e["shoulder_ir_moment_peak_Nm"])) <= 20.0, e
     # the virtual markers gave +40..55 %
     assert np.all(np.abs(e["shoulder_ir_velocity_peak_deg_s"]) < 25.0), e
+    ref = _reference()
     for ds, row in zip(r.datasets, r.summary):
         assert ds.attrs["ik_markers"] == "lab" and ds.ik_converged.values.all()
         assert ds.resimulation_error_mm.values.max() < 0.5
+        # The elbow's angle (a 2-DOF elbow with its pronation axis free read it 35-46 deg low, and went past
+        # straight before release: docs/architecture.md, The elbow's third freedom). Measured: 110 / 119 / 120
+        # against Driveline's 116 / 109 / 121 deg; 25-30 deg at the least in the last 20 ms.
+        t, ef = ds.time.values, np.degrees(ds.q.sel(dof="elbow_EF").values)
+        assert "elbow_VV" in ds.dof.values
+        flexion = ef[(t >= -0.25) & (t <= 0.0)].max()
+        assert abs(flexion - float(ref[row["trial"]]["max_elbow_flexion"])) <= 15.0, (row["trial"], flexion)
+        assert ef[(t >= -0.02) & (t <= 0.0)].min() > 15.0, row["trial"]
+        pa = ds.pronation_axis.values
+        assert np.degrees(np.arccos(abs(pa[1]) / np.linalg.norm(pa))) < 6.0, pa
         assert 22.0 < row["release_hand_speed_m_s"] < 35.0
         assert 0.30 < row["upper_arm_length_m"] < 0.38 and 0.24 < row["forearm_length_m"] < 0.31
 
@@ -254,6 +265,7 @@ def test_config_file_round_trip_and_errors(tmp_path):
         ),
         "[ik]\nsmoothing = 4\n": "ik.smoothing = 4, expected 2 (acceleration) or 3 (jerk)",
         "[calibration]\npronation_sd_deg = 0\n": "calibration.pronation_sd_deg = 0, expected > 0",
+        "[ik]\nelbow_varus_sd_deg = -1\n": "ik.elbow_varus_sd_deg = -1, expected >= 0 (0: no varus DOF)",
     }
     for text, message in cases.items():
         path.write_text(text)
