@@ -71,14 +71,14 @@ def truth_section(pitch, ds, row, window=(-0.2, 0.0), config: Config = CONFIG) -
     tau, true = ds.tau.values[sel], np.asarray(pitch.tau)[i][sel]
     qd, qd_true = ds.qd.values, np.asarray(pitch.qd)[i]
     rows, over = [], []
-    for d in ARM_DOFS:
-        j = list(ds.dof.values).index(d)
-        rms = np.sqrt(np.mean(true[:, j] ** 2))
-        err = np.sqrt(np.mean((tau[:, j] - true[:, j]) ** 2))
+    for d in ARM_DOFS:  # by name: the fit's model may have a DOF the truth's has not (elbow_VV)
+        j, k = list(ds.dof.values).index(d), pitch.model.dof_index(d)
+        rms = np.sqrt(np.mean(true[:, k] ** 2))
+        err = np.sqrt(np.mean((tau[:, j] - true[:, k]) ** 2))
         over += [d] if err > 0.1 * rms else []
         rows.append(
             f"| {d} | {rms:.1f} | {err:.1f} | {100 * err / rms:.1f} % | "
-            f"{np.degrees(np.abs(qd_true[:, j]).max()):.0f} | {np.degrees(np.abs(qd[:, j]).max()):.0f} |"
+            f"{np.degrees(np.abs(qd_true[:, k]).max()):.0f} | {np.degrees(np.abs(qd[:, j]).max()):.0f} |"
         )
     peaks = []
     for k, v in truth_metrics(pitch, t).items():
