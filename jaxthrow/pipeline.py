@@ -48,7 +48,7 @@ import numpy as np
 from . import _cache, _guards, _trajectory, calibration, checks, gaps, isb, metadata
 from .config import Config
 from .dynamics import assume_structure, common_structure, joint_loads, rnea
-from .iaa import induced_and_component_accelerations
+from .iaa import induced_and_component_accelerations, prescribed_accelerations, velocity_components
 from .ik import initial_poses, input_checks, inverse_kinematics
 from .kinematics import BaseMotion, forward_kinematics, marker_positions
 from .mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
@@ -67,6 +67,9 @@ CLINICAL_DOFS = {
     7: ("shoulder_AA", "elbow_PS", "elbow_FE", "elbow_FE"),
 }
 RESIM_DT = 0.25e-3  # the paper's RK4 step (s)
+# DOFs the IAA moves as measured rather than by their generalized forces (iaa.prescribed_accelerations): a varus
+# held by ligaments and bone is a constraint, as the paper's 13-DOF hinge makes it (docs/architecture.md)
+PRESCRIBED_DOFS = (ELBOW_VARUS,)
 GIVEN_OFFSET_SD = 1e-3  # m: how closely the calibration holds an offset coordinate that a mapping gives
 # s: with ik.method = "trajectory", the fit spans this much more on either side of the window, then is cut to
 # it. A smoothness prior's fit is poorly held at its ends (on a real pitch, the last 10 ms of a 20 Hz fit swung
@@ -493,7 +496,12 @@ def _frame(model: Model, t, q, qd, qdd) -> FrameDynamics:
     varus, internal = _clinical(m, q, loads.moment, None, CLINICAL_DOFS[13])
     mp = model.marker_index("MP")
     v = jax.jvp(lambda q: marker_positions(model, q)[mp], (q,), (qd,))[1]
-    ia, vc, ca = induced_and_component_accelerations(m, q, qd, tau)
+    prescribed = tuple(model.dof_index(d) for d in PRESCRIBED_DOFS if d in model.dof_names)
+    if prescribed:  # their measured motion is a source, not their torque
+        vc = velocity_components(m, q, qd)
+        ia, ca = prescribed_accelerations(m, q, qd, qdd, tau, vc, prescribed)
+    else:
+        ia, vc, ca = induced_and_component_accelerations(m, q, qd, tau)
     return FrameDynamics(
         tau, ia, vc.T, ca.T, loads.moment[j], loads.force[j], varus, internal, jnp.linalg.norm(v)
     )

@@ -25,6 +25,8 @@ import xarray as xr
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from .pipeline import PRESCRIBED_DOFS
+
 TRANSLATIONS = ("trunk_FB", "trunk_UD", "trunk_RL")
 TRUNK = ("trunk_FB", "trunk_UD", "trunk_RL", "trunk_PA", "trunk_LM", "trunk_LR")
 JOINT_DOFS = {
@@ -142,10 +144,12 @@ def is_translation(dof: str, ds=None) -> bool:
 
 def source_label(source: str, ds=None) -> str:
     """Legend name of an induced-acceleration source: ``"τ shoulder IE"``, ``"F trunk FB"``, ``"V"``,
-    ``"g"`` (gravity, as ``g`` everywhere)."""
+    ``"g"`` (gravity, as ``g`` everywhere), ``"elbow VV motion"`` (a DOF the IAA prescribes)."""
     if source in ("V", "g"):
         return source
     segment, name = source.split("_", 1)
+    if source in PRESCRIBED_DOFS:
+        return f"{segment} {name} motion"
     return f"{'F' if is_translation(source, ds) else 'τ'} {segment} {name}"
 
 

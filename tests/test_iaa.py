@@ -288,3 +288,29 @@ def test_unsupported_models():
     model = jt.models.hirashima2008()
     with pytest.raises(ValueError, match=r"induced_accelerations: argument 'tau' has shape \(12,\)"):
         iaa.induced_accelerations(model, jnp.zeros(13), jnp.zeros(13), jnp.zeros(12))
+
+
+def test_prescribed_dof_is_a_kinematic_source_and_locked_is_the_smaller_model():
+    """``iaa.prescribed_accelerations`` on the 14-DOF model (``elbow_VV`` prescribed): the columns sum to
+    ``qdd`` and the components to the V column; with VV still (at 0, no velocity or acceleration) the other rows
+    are the 13-DOF model's own induced accelerations and component accelerations (its main path), and VV's
+    column is 0."""
+    m13 = jt.models.hirashima2008(carrying_angle=0.2)
+    m14 = jt.models.hirashima2008(carrying_angle=0.2, elbow_varus=True)
+    vv = m14.dof_index(jt.models.ELBOW_VARUS)
+    a = np.array([k for k in range(14) if k != vv])
+    q, qd, qdd = jt.models.sample_state(m13)
+    moving = [np.insert(x, vv, v) for x, v in zip((q, qd, qdd), (0.1, 3.0, -500.0))]
+    for q14, qd14, qdd14 in (moving, [np.insert(x, vv, 0.0) for x in (q, qd, qdd)]):
+        tau = jt.rnea(m14, q14, qd14, qdd14)
+        vc = iaa.velocity_components(m14, q14, qd14)
+        ia, ca = iaa.prescribed_accelerations(m14, q14, qd14, qdd14, tau, vc, (vv,))
+        ia, ca = np.asarray(ia), np.asarray(ca)
+        np.testing.assert_allclose(ia.sum(1), qdd14, rtol=1e-9, atol=1e-6)
+        np.testing.assert_allclose(ca.sum(0), ia[:, 14], rtol=1e-9, atol=1e-6)
+        assert ia[vv, vv] == qdd14[vv] and not ia[vv, np.arange(16) != vv].any() and not ca[:, vv].any()
+    ia13, vc13, ca13 = iaa.induced_and_component_accelerations(m13, q, qd, jt.rnea(m13, q, qd, qdd))
+    np.testing.assert_allclose(ia[np.ix_(a, a)], ia13[:, :13], rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(ia[a, 14:], ia13[:, 13:], rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(ca[:, a], ca13, rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(ia[a, vv], 0.0, atol=1e-9)
