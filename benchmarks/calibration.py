@@ -57,15 +57,15 @@ def main():
     W = np.array([0.0 if n in HIRASHIMA_MARKERS else 1.0 for n in model.marker_names])
     idx = np.linspace(0, len(t) - 1, 60).round().astype(int)
     # the pipeline's defaults: a weight-1 marker 10 mm, elbow_VV 5 deg, the pronation axis 2 deg
-    held, c = np.full(model.nq, np.inf), np.zeros(model.nq)
+    held, cw = np.full(model.nq, np.inf), np.zeros(model.nq)
     if varus:
-        held[vv], c[vv] = np.deg2rad(5.0), (1e-2 / np.deg2rad(5.0)) ** 2
+        held[vv], cw[vv] = np.deg2rad(5.0), (1e-2 / np.deg2rad(5.0)) ** 2
     sd = np.full((len(W), 3), 1e-2)
     prior = calibration.Prior(1e-2, 1e-2, np.deg2rad(10.0), sd, np.deg2rad(2.0), held)
     models = jax.tree.map(lambda *m: jnp.stack(m), *[model] * args.trials)
 
     cal = jax.jit(jax.vmap(lambda m, x, q: calibration.calibrate(m, x, W, q, prior)))
-    ik = jax.jit(jax.vmap(lambda m, x, q: jt.inverse_kinematics(m, x, weights=W, q0=q, coordinate_weights=c)))
+    ik = jax.jit(jax.vmap(lambda m, x, q: jt.inverse_kinematics(m, x, weights=W, q0=q, coordinate_weights=cw)))
     t0 = time.perf_counter()
     c = jax.block_until_ready(cal(models, X[:, idx], Q[:, idx]))
     r = jax.block_until_ready(ik(c.model, X, Q))
