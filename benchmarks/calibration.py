@@ -65,7 +65,9 @@ def main():
     models = jax.tree.map(lambda *m: jnp.stack(m), *[model] * args.trials)
 
     cal = jax.jit(jax.vmap(lambda m, x, q: calibration.calibrate(m, x, W, q, prior)))
-    ik = jax.jit(jax.vmap(lambda m, x, q: jt.inverse_kinematics(m, x, weights=W, q0=q, coordinate_weights=cw)))
+    ik = jax.jit(
+        jax.vmap(lambda m, x, q: jt.inverse_kinematics(m, x, weights=W, q0=q, coordinate_weights=cw))
+    )
     t0 = time.perf_counter()
     c = jax.block_until_ready(cal(models, X[:, idx], Q[:, idx]))
     r = jax.block_until_ready(ik(c.model, X, Q))

@@ -91,6 +91,16 @@ def write(results):
     head = "| | " + " | ".join(names) + " |"
     rule = "|---|" + "---|" * len(names)
     L = ["# Sensitivity studies: the synthetic fastball and the three bundled real pitches", ""]
+    if any("elbow_VV" not in r["dof_names"] for r in results if r["name"] != "synthetic"):
+        L += [
+            (
+                "**Measured on the 13-DOF fit of the real pitches, before the lab-marker fit's elbow got its third "
+                "DOF (`elbow_VV`; docs/architecture.md, *The elbow's third freedom*); not re-run on the 14-DOF fit. "
+                "On that fit the calibrated pronation axis was tilted 22-34 deg and the elbow angle read 41-49 deg "
+                "low, so the real-pitch figures below, the elbow's above all, carry that error.**"
+            ),
+            "",
+        ]
     L += [
         (
             "Real pitches: the default configuration (de Leva BSIP, lab-marker calibration, per-frame IK), each with "
