@@ -14,8 +14,9 @@ names and axis labels say so). Every data variable of ``results.nc`` carries ``u
 attributes (``units = "1"``: dimensionless, a flag, a count or text), through :meth:`Results.save` and
 :func:`load`.
 
-Dimensions and coordinates: ``trial`` (names), ``time`` (s, 0 at ball release), ``dof`` (the 13 DOF names),
-``source`` (the 13 DOF names: each generalized force; ``V``: velocity-dependent; ``g``: gravity), ``component``
+Dimensions and coordinates: ``trial`` (names), ``time`` (s, 0 at ball release), ``dof`` (the model's DOF
+names: 13, or 14 with the lab-marker fit's ``elbow_VV``), ``source`` (the DOF names: each generalized force, or
+for ``elbow_VV`` its prescribed motion; ``V``: velocity-dependent; ``g``: gravity), ``component``
 (:data:`jaxthrow.VELOCITY_COMPONENT_NAMES`), ``marker``, ``joint`` (shoulder, elbow, wrist), ``axis``
 (x, y, z of the joint's proximal segment). Per trial, its attributes (``source_file``, ``handedness``,
 ``body_mass_kg``, ``release_time_s``, ``filter``, ``ik_markers``, ``calibration_iterations``, ``read_as``: what
@@ -165,14 +166,15 @@ _COORD_ATTRS = {  # coordinate: (units, long name)
     "dof_type": ("1", "the DOF's joint type: revolute (an angle) or prismatic (a translation)"),
     "source": (
         "1",
-        "induced-acceleration source: each DOF's generalized force, V (velocity-dependent), g (gravity)",
+        "induced-acceleration source: each DOF's generalized force (elbow_VV: its prescribed motion), V "
+        "(velocity-dependent), g (gravity)",
     ),
     "component": ("1", "kinematic component of V (Hirashima et al. 2008, Eqs. 6-7)"),
     "marker": ("1", "model marker: the seven virtual markers, then the lab markers"),
     "driveline_metric": ("1", "Driveline's metric name"),
     "joint": ("1", "joint"),
     "axis": ("1", "x, y, z of the frame the variable names"),
-    "segment": ("1", "segment of the 13-DOF model"),
+    "segment": ("1", "segment of the model"),
 }
 _TRIAL_VARS = {  # per-trial attribute stored as a variable: (units, long name)
     "source_file": ("1", "the marker file the trial was read from"),
