@@ -166,8 +166,10 @@ _COORD_ATTRS = {  # coordinate: (units, long name)
     "dof_type": ("1", "the DOF's joint type: revolute (an angle) or prismatic (a translation)"),
     "source": (
         "1",
-        "induced-acceleration source: each DOF's generalized force (elbow_VV: its prescribed motion), V "
-        "(velocity-dependent), g (gravity)",
+        (
+            "induced-acceleration source: each DOF's generalized force (elbow_VV: its prescribed motion), V "
+            "(velocity-dependent), g (gravity)"
+        ),
     ),
     "component": ("1", "kinematic component of V (Hirashima et al. 2008, Eqs. 6-7)"),
     "marker": ("1", "model marker: the seven virtual markers, then the lab markers"),
