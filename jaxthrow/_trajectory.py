@@ -136,7 +136,8 @@ def _fit(model: Model, X, W, q, dt, lam, order: int, iterations: int, tol: float
     sw = jnp.sqrt(W)[:, :, None]
 
     def residual(qk, x, s):
-        return jnp.concatenate([(s * (marker_positions(model, qk) - x)).ravel(), jnp.sqrt(cw) * qk])
+        r = (s * (marker_positions(model, qk) - x)).ravel()
+        return r if cw is None else jnp.concatenate([r, jnp.sqrt(cw) * qk])
 
     res = jax.vmap(residual)
     jac = jax.vmap(jax.jacfwd(residual))
@@ -217,8 +218,8 @@ def fit_trajectory(
     W = _guards.error_if(W, (W < 0).any() | jnp.isnan(W).any(), f"{fn}: W must be finite and >= 0")
     lam = _guards.error_if(lam, (lam < 0).any() | jnp.isnan(lam).any(), f"{fn}: lam must be finite and >= 0")
     dt = _guards.error_if(dt, ~(dt > 0), f"{fn}: dt must be > 0 s")
-    cw = jnp.zeros(model.nq) if coordinate_weights is None else jnp.asarray(coordinate_weights, jnp.float64)
-    if cw.shape != (model.nq,):
+    cw = None if coordinate_weights is None else jnp.asarray(coordinate_weights, jnp.float64)
+    if cw is not None and cw.shape != (model.nq,):
         raise ValueError(f"{fn}: coordinate_weights have shape {cw.shape}, expected ({model.nq},)")
     return _fit(model, X, W, q, dt, lam, order, iterations, tol, cw)
 

@@ -134,11 +134,11 @@ def calibrate(model: Model, X, W, q_init, prior: Prior, iterations: int = ITERAT
         [jnp.full(5, prior.length), jnp.full(2, prior.angle), jnp.full(2, ps), jnp.ravel(prior.offset)]
     )
     sw = jnp.repeat(jnp.sqrt(jnp.asarray(W)) / prior.marker, 3)
-    held = jnp.zeros(model.nq) if prior.coordinate is None else 1.0 / jnp.asarray(prior.coordinate)
+    held = None if prior.coordinate is None else 1.0 / jnp.asarray(prior.coordinate)
 
     def residual(q, theta, x):
         r = sw * (marker_positions(with_parameters(model, theta), q) - x).ravel()
-        return jnp.concatenate([r, held * q])
+        return r if held is None else jnp.concatenate([r, held * q])
 
     def cost(q, theta):
         r = jax.vmap(residual, in_axes=(0, None, 0))(q, theta, X)

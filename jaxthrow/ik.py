@@ -111,15 +111,17 @@ def solve_frame(model: Model, x, w, q_init, iterations: int = ITERATIONS, tol: f
     Returns ``(q (nq,), steps (), converged ())``; ``q`` is differentiable in ``x`` and ``w`` (implicit).
     """
     sw = jnp.sqrt(w)[:, None]
-    c = jnp.zeros(model.nq) if c is None else c
 
-    def residual(q):
-        return jnp.concatenate([(sw * (marker_positions(model, q) - x)).ravel(), jnp.sqrt(c) * q])
+    def residual(
+        q,
+    ):  # no rows for the coordinates without weights (c None): the 13-DOF fit's program unchanged
+        r = (sw * (marker_positions(model, q) - x)).ravel()
+        return r if c is None else jnp.concatenate([r, jnp.sqrt(c) * q])
 
     def stationarity(q):  # J^T W r, with w outside the square root (differentiable at w = 0)
         def cost(q):
             markers = jnp.sum(w * jnp.sum((marker_positions(model, q) - x) ** 2, 1))
-            return 0.5 * (markers + jnp.sum(c * q**2))
+            return 0.5 * (markers if c is None else markers + jnp.sum(c * q**2))
 
         return jax.grad(cost)(q)
 
