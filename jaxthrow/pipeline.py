@@ -376,7 +376,7 @@ def calibrate_subject(
         np.deg2rad(config.angle_sd_deg),
         sd,
         np.deg2rad(config.pronation_sd_deg),
-        held,
+        held if np.isfinite(held).any() else None,
     )
     n = config.calibration_iterations
 
