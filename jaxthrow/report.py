@@ -243,12 +243,19 @@ def _subject(ds: xr.Dataset) -> str:
         if ds.attrs.get("ik_markers") == "lab"
         else "from the virtual markers"
     )
+    varus = ""
+    if "elbow_VV" in ds.dof.values:  # the lab-marker fit's third elbow DOF (docs/architecture.md)
+        vv = np.degrees(ds.q.sel(dof="elbow_VV").values)
+        varus = (
+            f" {ds.sizes['dof']} DOFs: the elbow's varus (elbow_VV) moves {vv.min():+.1f} to {vv.max():+.1f} deg "
+            "about the carrying angle."
+        )
     return (
         f"Subject model ({how}): shoulder centre ({', '.join(f'{1e3 * v:.0f}' for v in s)}) mm in the trunk frame, "
         f"upper arm {1e3 * float(ds.upper_arm_length):.0f} mm, forearm {1e3 * float(ds.forearm_length):.0f} mm, "
         f"carrying angle {np.degrees(float(ds.carrying_angle)):.1f} deg, flexion axis tilted "
         f"{np.degrees(np.arccos(min(1.0, abs(fa[2])))):.1f} deg and pronation axis "
-        f"{np.degrees(np.arccos(min(1.0, abs(pa[1])))):.1f} deg from the model's."
+        f"{np.degrees(np.arccos(min(1.0, abs(pa[1])))):.1f} deg from the model's.{varus}"
     )
 
 
