@@ -8,7 +8,8 @@ tilts of the flexion axis (toward the humerus, 1) and of the pronation axis (2) 
 marker's offset ``o_m (3,)``
 in its body — and the poses ``q_k`` of ``K`` frames. A hinge normal to the humerus and a pronation axis along
 the forearm, which real arms do not have, would make the fit twist the humerus to follow the forearm: on the
-bundled pitches that inflated the shoulder's internal-rotation speed by 10-30 %. The cost
+bundled pitches that inflated the shoulder's internal-rotation speed by 10-30 %; the axes alone were not enough,
+and the pipeline's model also has the elbow's varus (docs/architecture.md, *The elbow's third freedom*). The cost
 
     C = sum_k sum_m w_m |x_m(q_k; theta) - X_km|^2 / sigma_x^2                    (the markers)
         + |s - s0|^2 / sigma_l^2 + sum_(l_u, l_f) (l - l0)^2 / sigma_l^2         (near the measured lengths)

@@ -7,7 +7,7 @@ At each frame ``k`` the pose minimises ``sum_m w_m |x_m(q) - X_km|^2 + sum_j c_j
 previous frame's solution, so that angles stay continuous (no 2 pi jumps) through fast rotations.
 
 Gradients with respect to the markers (and weights) are taken by implicit differentiation at the optimum:
-the per-frame solve sits in ``jax.lax.custom_root`` on the stationarity condition ``J^T W r = 0``, whose
+the per-frame solve sits in ``jax.lax.custom_root`` on the stationarity condition ``J^T W r (+ c q) = 0``, whose
 tangent system is the normal equations ``(J^T W J + sum_m w_m r_m . d2x_m/dq2) dq = -d(J^T W r)``
 (Gauss-Newton's ``J^T W J`` plus the residual's curvature, which vanishes for exact markers), an nq x nq solve.
 The loop itself is never differentiated.

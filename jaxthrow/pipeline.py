@@ -367,16 +367,13 @@ def calibrate_subject(
     guess = eqx.tree_at(lambda m: m.marker_offset, guess, jnp.asarray(offset))
     weights = np.array([0.0] * 7 + [m.weight for m in lab])
     idx = np.unique(np.linspace(0, len(t) - 1, config.calibration_frames).round().astype(int))
-    held = np.full(model.nq, np.inf)
-    if ELBOW_VARUS in model.dof_names:
-        held[model.dof_index(ELBOW_VARUS)] = np.deg2rad(config.elbow_varus_sd_deg)
     prior = calibration.Prior(
         1e-3 * config.marker_sd_mm,
         1e-3 * config.length_sd_mm,
         np.deg2rad(config.angle_sd_deg),
         sd,
         np.deg2rad(config.pronation_sd_deg),
-        held if np.isfinite(held).any() else None,
+        held_dofs(model, np.deg2rad(config.elbow_varus_sd_deg)),
     )
     n = config.calibration_iterations
 
@@ -546,8 +543,9 @@ class Statics(NamedTuple):
     (s from release), the integrals' and the re-simulation's starts (s), IK's ``iterations``, ``q_cutoff`` (Hz:
     the low-pass of the joint coordinates after IK; 0: none, the markers were filtered) and the filter's
     ``order``, ``ik.method`` and, for ``"trajectory"``, the ``smoothing`` difference its prior penalises and the
-    ``margin`` frames its markers span either side of the window; ``varus_weight``, the IK's coordinate weight
-    of ``elbow_VV`` where the model has it (:func:`varus_weight`)."""
+    ``margin`` frames its markers span either side of the window; ``marker_sd`` (m) and ``varus_sd`` (rad), the
+    calibration's weight-1 marker misfit and the prior of ``elbow_VV`` where the model has it (:func:`held_dofs`),
+    which set the IK's coordinate weights."""
 
     t0: float
     rate: float
@@ -559,18 +557,18 @@ class Statics(NamedTuple):
     method: str
     smoothing: int
     margin: int
-    varus_weight: float
+    marker_sd: float
+    varus_sd: float
 
 
 def _core(model: Model, X, q0, W, fc, st: Statics) -> Analysis:
     """Stages 6-8 (``st``: :class:`Statics`) of the markers ``X (T + 2 margin, nm, 3)`` weighted ``W (nm,)`` from
     ``q0`` (:class:`Prepared`); with ``ik.method = "trajectory"`` the markers are unfiltered and their cutoffs
     ``fc (nm,)`` set the prior."""
-    t0, rate, integral_start, resim_start, iterations, q_cutoff, order, method, smoothing, margin, vv = st
-    c = None
-    if ELBOW_VARUS in model.dof_names:
-        c = np.zeros(model.nq)
-        c[model.dof_index(ELBOW_VARUS)] = vv
+    t0, rate, integral_start, resim_start, iterations, q_cutoff, order, method, smoothing, margin = st[:10]
+    held = held_dofs(model, st.varus_sd)
+    # a DOF held to sd costs as much as a weight-1 marker marker_sd off (the calibration's prior, in the IK's units)
+    c = None if held is None else (st.marker_sd / held) ** 2
     ik = inverse_kinematics(model, X, weights=W, q0=q0, iterations=iterations, coordinate_weights=c)
     q, residual, converged, iters = ik.q, ik.residual_mm, ik.converged, ik.iterations
     if method == "trajectory":
@@ -652,11 +650,15 @@ def _run_batch(args: tuple, static: Statics, known) -> tuple[Analysis, _guards.F
     return Analysis(*outs), flags
 
 
-def varus_weight(config: Config) -> float:
-    """The coordinate weight (m^2 per rad^2) that holds ``elbow_VV`` to ``ik.elbow_varus_sd_deg`` as a weight-1
-    marker is held to ``calibration.marker_sd_mm``; 0 without the DOF."""
-    sd = np.deg2rad(config.elbow_varus_sd_deg)
-    return float((1e-3 * config.marker_sd_mm / sd) ** 2) if sd > 0 else 0.0
+def held_dofs(model: Model, varus_sd: float) -> np.ndarray | None:
+    """The prior's standard deviation ``(nq,)`` that holds each DOF of each frame near 0 in the calibration and
+    the IK (``inf``: free): ``varus_sd`` (rad, ``ik.elbow_varus_sd_deg``) for ``elbow_VV`` where the model has
+    it; ``None`` where no DOF is held."""
+    if ELBOW_VARUS not in model.dof_names or not varus_sd > 0:
+        return None
+    held = np.full(model.nq, np.inf)
+    held[model.dof_index(ELBOW_VARUS)] = varus_sd
+    return held
 
 
 def _statics(config: Config) -> Statics:
@@ -673,7 +675,8 @@ def _statics(config: Config) -> Statics:
         config.ik_method,
         config.ik_smoothing,
         margin_frames(config),
-        varus_weight(config),
+        1e-3 * config.marker_sd_mm,
+        float(np.deg2rad(config.elbow_varus_sd_deg)),
     )
 
 
