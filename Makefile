@@ -10,8 +10,10 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
+# --no-compile: pip's byte-compiling of every installed module (jax, scipy, sympy, matplotlib...) was half the
+# install on a fresh machine (measured: 90 s -> 44 s); Python compiles the modules it imports on first use.
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/python -m pip install --quiet --no-compile -e ".[test]"
 	touch $(STAMP)
 
 demo: $(STAMP)

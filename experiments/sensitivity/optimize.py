@@ -159,6 +159,7 @@ def main(quick=False):
         "max_amplitude": MAX_AMPLITUDE,
         "max_shift": MAX_SHIFT,
     }
+    (HERE / "output").mkdir(exist_ok=True)  # git ignores it: absent on a fresh clone
     with open(HERE / "output" / "optimize.pkl", "wb") as fh:
         pickle.dump({"setting": setting, "pitches": out}, fh)
     render()

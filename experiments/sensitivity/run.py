@@ -451,6 +451,7 @@ def main(quick=False):
     results = []
     for name, model, t, q, qd, qdd in pitches():
         results.append(study(name, model, t, q, qd, qdd, 200 if quick else 1000))
+    (HERE / "output").mkdir(exist_ok=True)  # git ignores it: absent on a fresh clone
     with open(HERE / "output" / "results.pkl", "wb") as f:
         pickle.dump(results, f)
     render()
