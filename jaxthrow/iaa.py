@@ -227,7 +227,9 @@ def _induced_and_component(model: Model, q, qd, tau, vc):
     return _solve_columns(model, _crba(model, num, Xup), columns)
 
 
-def prescribed_accelerations(model: Model, q, qd, qdd, tau, vc, prescribed: tuple[int, ...]):
+def prescribed_accelerations(
+    model: Model, q, qd, qdd, tau, vc, prescribed: tuple[int, ...], solve=jnp.linalg.solve
+):
     """Induced accelerations with the DOFs ``prescribed`` moved as measured, a kinematic constraint (as a joint held
     by ligaments and bone is), not driven by their generalized forces. For the other DOFs ``a``,
 
@@ -238,20 +240,21 @@ def prescribed_accelerations(model: Model, q, qd, qdd, tau, vc, prescribed: tupl
     velocity components' accelerations ``(4n - 1, nq)``, ``M_aa^-1 vc_a``, 0 in the prescribed rows. The columns
     still sum to ``qdd`` where ``tau`` is the inverse dynamics of ``qdd``; with no prescribed motion (``qd_p =
     qdd_p = 0``) rows ``a`` are the induced accelerations of the model with those DOFs locked. ``vc``: the
-    frame's :func:`velocity_components` ``(4n - 1, nq)``. Returns ``(ia, component accelerations)``."""
+    frame's :func:`velocity_components` ``(4n - 1, nq)``, or None (no components: ``None`` in their place). ``solve(A,
+    B)``: ``A^-1 B`` (a caller that differentiates may give its own rule). Returns ``(ia, component
+    accelerations)``."""
     nq = model.nq
     p = np.asarray(prescribed, dtype=int)
     a = np.setdiff1d(np.arange(nq), p)
     M = crba(model, q)
     V, g = bias_terms(model, q, qd)
     Maa, Map = M[a][:, a], M[a][:, p]
-    rhs = jnp.concatenate(
-        [jnp.diag(tau[a]), V[a, None], g[a, None], -Map * qdd[p][None, :], vc[:, a].T], axis=1
-    )
-    x = jnp.linalg.solve(Maa, rhs)
+    parts = [jnp.diag(tau[a]), V[a, None], g[a, None], -Map * qdd[p][None, :]]
+    x = solve(Maa, jnp.concatenate(parts + ([] if vc is None else [vc[:, a].T]), axis=1))
     na, n_p = len(a), len(p)
     ia = jnp.zeros((nq, nq + 2), dtype=x.dtype)
     ia = ia.at[np.ix_(a, a)].set(x[:, :na]).at[a, nq].set(x[:, na]).at[a, nq + 1].set(x[:, na + 1])
     ia = ia.at[np.ix_(a, p)].set(x[:, na + 2 : na + 2 + n_p]).at[p, p].set(qdd[p])
-    ca = jnp.zeros(vc.shape, dtype=x.dtype).at[:, a].set(x[:, na + 2 + n_p :].T)
-    return ia, ca
+    if vc is None:
+        return ia, None
+    return ia, jnp.zeros(vc.shape, dtype=x.dtype).at[:, a].set(x[:, na + 2 + n_p :].T)

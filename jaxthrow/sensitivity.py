@@ -29,11 +29,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .dynamics import assume_structure, bias_terms, crba, rnea, structure
+from .iaa import prescribed_accelerations
 from .ik import inverse_kinematics
 from .kinematics import marker_positions
 from .model import Model
 from .models import release_ball
-from .pipeline import RESIM_DT, clinical_moments
+from .pipeline import PRESCRIBED_DOFS, RESIM_DT, clinical_moments
 from .signal import Spline, filtfilt, spline_eval, spline_fit
 from .simulate import resimulate
 
@@ -275,14 +276,19 @@ def _solve_jvp(primals, tangents):
 
 def outcome(model: Model, t, q, qd, qdd) -> Outcome:
     """:class:`Outcome` of the motion ``q, qd, qdd (T, nq)`` at ``t (T,)`` (s, the window ends at release;
-    the ball in the hand for ``t < 0``). The induced accelerations are those of
-    :func:`jaxthrow.induced_accelerations`, ``M^-1 [diag(tau), V, g]``."""
+    the ball in the hand for ``t < 0``). The induced accelerations are the pipeline's: those of
+    :func:`jaxthrow.induced_accelerations`, ``M^-1 [diag(tau), V, g]``, or, for a model with a DOF of
+    :data:`jaxthrow.pipeline.PRESCRIBED_DOFS` (``elbow_VV``), :func:`jaxthrow.iaa.prescribed_accelerations`."""
+    prescribed = tuple(model.dof_index(d) for d in PRESCRIBED_DOFS if d in model.dof_names)
 
     def frame(t, q, qd, qdd):
         m = release_ball(model, t >= 0.0)
         tau = rnea(m, q, qd, qdd)
-        V, g = bias_terms(m, q, qd)
-        ia = _solve(crba(m, q), jnp.concatenate([jnp.diag(tau), V[:, None], g[:, None]], axis=1))
+        if prescribed:  # as the pipeline's stage 7: their measured motion is a source, not their torque
+            ia = prescribed_accelerations(m, q, qd, qdd, tau, None, prescribed, solve=_solve)[0]
+        else:
+            V, g = bias_terms(m, q, qd)
+            ia = _solve(crba(m, q), jnp.concatenate([jnp.diag(tau), V[:, None], g[:, None]], axis=1))
         return tau, clinical_moments(m, q, qd, qdd), ia
 
     tau, clin, ia = jax.vmap(frame)(jnp.asarray(t), q, qd, qdd)

@@ -7,7 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxthrow as jt
 from jaxthrow import sensitivity as S
+from jaxthrow.models import ELBOW_VARUS
 from jaxthrow.synthetic import evaluate, sample_markers, synthetic_pitch
 
 T_START = -0.02  # a short window keeps the forward simulations cheap
@@ -191,3 +193,36 @@ def test_outcome_jacobian_vs_fd(pitch):
 
     _, jv = jax.jvp(f, (0.0,), (1.0,))
     np.testing.assert_allclose(jv, central(f, 1e-6), rtol=1e-5, atol=1e-8 * float(jnp.max(jnp.abs(jv))))
+
+
+@pytest.mark.slow  # ~50 s: compiles the 14-DOF outcome
+def test_outcome_prescribes_elbow_varus_as_the_pipeline_does(pitch):
+    """On the 14-DOF model the outcome's induced accelerations move elbow_VV as measured (the pipeline's stage 7,
+    ``iaa.prescribed_accelerations``), not by its torque: all sources still sum to the change of velocity, and
+    elbow_VV's row holds only its own motion."""
+    from jaxthrow.iaa import prescribed_accelerations
+
+    model = jt.models.hirashima2008(elbow_varus=True)
+    iv = model.dof_index(ELBOW_VARUS)
+    t = np.asarray(pitch.t)
+    k = int(np.argmin(np.abs(t + 0.01)))
+    t = t[k - 1 : k + 2]
+    w, a = 40.0, 0.05  # a varus of 0.05 rad at 40 rad/s
+    q, qd, qdd = (
+        np.insert(np.asarray(x)[k - 1 : k + 2], iv, v, axis=1)
+        for x, v in zip(
+            (pitch.q, pitch.qd, pitch.qdd),
+            (a * np.sin(w * t), a * w * np.cos(w * t), -a * w**2 * np.sin(w * t)),
+        )
+    )
+    out = S.outcome(model, t, q, qd, qdd)
+
+    def ref(q, qd, qdd):
+        tau = jt.rnea(model, q, qd, qdd)
+        return prescribed_accelerations(model, q, qd, qdd, tau, None, (iv,))[0]
+
+    ia = jax.vmap(ref)(q, qd, qdd)
+    np.testing.assert_allclose(out.contribution, S.trapezoid(t, ia), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(out.contribution.sum(axis=1), S.trapezoid(t, qdd), rtol=1e-9, atol=1e-9)
+    others = np.delete(np.asarray(out.contribution[iv]), iv)
+    assert np.all(others == 0) and out.contribution[iv, iv] != 0

@@ -85,9 +85,26 @@ def elasticity(g):
     return {f: np.asarray(getattr(g.factors, f)) / float(g.speed) for f in FIELDS}
 
 
+def all_dofs(results):
+    """Every pitch's DOFs, in the order of the pitch with the most (the real pitches' models have ``elbow_VV``,
+    the synthetic thrower's 13-DOF model has not)."""
+    longest = max((r["dof_names"] for r in results), key=len)
+    return tuple(longest) + tuple(d for r in results for d in r["dof_names"] if d not in longest)
+
+
+def per_dof(r, x):
+    """``{DOF name: x[i]}`` for the pitch ``r``."""
+    return dict(zip(r["dof_names"], x))
+
+
+def amplitude_order(results):
+    """All DOFs, the largest |d speed / d amplitude| (over the pitches that have the DOF) first."""
+    g = [per_dof(r, np.abs(r["grads"][START].amplitude)) for r in results]
+    return sorted(all_dofs(results), key=lambda d: -max(x.get(d, 0.0) for x in g))
+
+
 def write(results):
     names = [r["name"] for r in results]
-    dofs = results[0]["dof_names"]
     head = "| | " + " | ".join(names) + " |"
     rule = "|---|" + "---|" * len(names)
     L = ["# Sensitivity studies: the synthetic fastball and the three bundled real pitches", ""]
@@ -163,14 +180,11 @@ def write(results):
         head.replace("| |", "| DOF |"),
         rule,
     ]
-    g0 = [r["grads"][START] for r in results]
-    order = np.argsort(-np.max([np.abs(g.amplitude) for g in g0], axis=0))
-    for i in order:
-        L.append(
-            f"| {dofs[i]} | "
-            + " | ".join(f"{0.1 * g.amplitude[i]:+.2f} / {1e-3 * g.shift[i]:+.2f}" for g in g0)
-            + " |"
-        )
+    amp = [per_dof(r, r["grads"][START].amplitude) for r in results]
+    shift = [per_dof(r, r["grads"][START].shift) for r in results]
+    for d in amplitude_order(results):
+        cells = (f"{0.1 * a[d]:+.2f} / {1e-3 * s[d]:+.2f}" if d in a else "-" for a, s in zip(amp, shift))
+        L.append(f"| {d} | " + " | ".join(cells) + " |")
     n = results[0]["mc_n"]
     L += [
         "",
@@ -186,19 +200,17 @@ def write(results):
         rule,
     ]
     rows = [
-        ("peak elbow varus moment (N m)", lambda o: o.peak_varus),
-        ("peak shoulder IR moment (N m)", lambda o: o.peak_internal),
+        ("peak elbow varus moment (N m)", lambda o, r: o.peak_varus),
+        ("peak shoulder IR moment (N m)", lambda o, r: o.peak_internal),
     ]
     for d in ("trunk_LR", "shoulder_IE", "elbow_EF", "wrist_FE"):
-        i = dofs.index(d)
-        rows.append((f"peak abs tau {d} (N m)", lambda o, i=i: o.peak_torque[i]))
+        rows.append((f"peak abs tau {d} (N m)", lambda o, r, d=d: o.peak_torque[r["dof_names"].index(d)]))
     for label, get in rows:
         cells = []
         for r in results:
-            nom, sd, lin = (float(get(getattr(r["mc"], k))) for k in ("nominal", "std", "linear_std"))
+            nom, sd, lin = (float(get(getattr(r["mc"], k), r)) for k in ("nominal", "std", "linear_std"))
             cells.append(f"{nom:.1f}: {100 * sd / nom:.2f} % ({100 * lin / nom:.2f} %)")
         L.append(f"| {label} | " + " | ".join(cells) + " |")
-    sources = dofs + ("V", "g")
     L += [
         "",
         (
@@ -210,9 +222,9 @@ def write(results):
         rule,
     ]
     for d in SHARE_DOFS:
-        i = dofs.index(d)
         cells = []
         for r in results:
+            i, sources = r["dof_names"].index(d), tuple(r["dof_names"]) + ("V", "g")
             nom, sd = r["mc"].nominal.share[i], r["mc"].std.share[i]
             cells.append(
                 ", ".join(f"{sources[j]} {nom[j]:+.2f} +- {sd[j]:.3f}" for j in np.argsort(-np.abs(nom))[:3])
@@ -225,8 +237,8 @@ def write(results):
         flips.append(int(np.sum(np.argmax(np.abs(s), axis=2) != np.argmax(np.abs(nom), axis=1)[None])))
     L.append(
         "Largest source of a DOF's velocity changed by the BSIP draw in "
-        + ", ".join(f"{f} ({r['name']})" for f, r in zip(flips, results))
-        + f" of {n * len(dofs)} (model, DOF) cases."
+        + ", ".join(f"{f} of {n * len(r['dof_names'])} ({r['name']})" for f, r in zip(flips, results))
+        + " (model, DOF) cases."
     )
     L += ["", "![](sensitivity.png)", ""]
     return L
@@ -256,15 +268,13 @@ def figure(results, path):
     ax[0].set_title(f"segment factors (re-simulation from {1e3 * START:.0f} ms)")
     ax[0].legend(loc="lower right", fontsize=8)
     # (b) torque amplitude, by DOF and pitch
-    dofs = results[0]["dof_names"]
-    g0 = [r["grads"][START] for r in results]
-    order = np.argsort(-np.max([np.abs(g.amplitude) for g in g0], axis=0))[:9]
+    order = amplitude_order(results)[:9]
     y = np.arange(len(order))
-    for k, (g, n) in enumerate(zip(g0, names)):
-        ax[1].barh(
-            y + (k - (len(results) - 1) / 2) * h, 0.1 * g.amplitude[order], h, label=n, color=colors[k]
-        )
-    ax[1].set_yticks(y, [dofs[i] for i in order])
+    for k, (r, n) in enumerate(zip(results, names)):
+        a = per_dof(r, r["grads"][START].amplitude)
+        vals = np.array([0.1 * a.get(d, np.nan) for d in order])
+        ax[1].barh(y + (k - (len(results) - 1) / 2) * h, vals, h, label=n, color=colors[k])
+    ax[1].set_yticks(y, order)
     ax[1].invert_yaxis()
     ax[1].axvline(0, color="k", lw=0.6)
     ax[1].set_xlabel("change of release speed per +10 % torque in the window (m/s)")
