@@ -38,8 +38,9 @@ def main():
     import jax.numpy as jnp
 
     import jaxthrow as jt
-    from jaxthrow import calibration, synthetic
-    from jaxthrow.models import HIRASHIMA_MARKERS
+    from jaxthrow import synthetic
+    from jaxthrow.analysis import calibration
+    from jaxthrow.throwing.models import HIRASHIMA_MARKERS
 
     truth = synthetic.lab_model()
     varus = args.elbow_dofs == 3

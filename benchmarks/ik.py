@@ -37,7 +37,7 @@ RELEASE_BEFORE_END_S = 0.25  # the throw's events lie within -0.3 .. +0.05 s of 
 
 def make_trials(n, frames, noise_mm=1.0):
     """``n`` trials of ``frames`` frames at 360 Hz: markers ``(n, frames, 7, 3)``, time ``(frames,)``."""
-    from jaxthrow.synthetic import sample_markers, synthetic_pitch
+    from jaxthrow.throwing.synthetic import sample_markers, synthetic_pitch
 
     duration = (frames + 2) / RATE_LOW
     X = []
@@ -58,7 +58,7 @@ def resample(X, t, rate):
     """Not-a-knot spline of each trial's markers on the grid ``t[0] + k / rate`` over the same span."""
     import jax
 
-    from jaxthrow.signal import spline_eval, spline_fit
+    from jaxthrow.analysis.signal import spline_eval, spline_fit
 
     tn = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate + 1e-9)) + 1) / rate
     f = jax.jit(jax.vmap(lambda x: spline_eval(spline_fit(t, x), tn)))
@@ -70,8 +70,8 @@ def subjects(X):
     import jax
     import jax.numpy as jnp
 
-    from jaxthrow.ik import initial_pose
-    from jaxthrow.models import HIRASHIMA_MARKERS, hirashima2008_from_markers
+    from jaxthrow.analysis.ik import initial_pose
+    from jaxthrow.throwing.models import HIRASHIMA_MARKERS, hirashima2008_from_markers
 
     models, q0 = [], []
     for x in X:

@@ -69,7 +69,7 @@ CONFIG = {"mapping": "virtual", "handedness": "right", "body_mass_kg": 88.0, "me
 
 
 def make_trials(n):
-    from jaxthrow.synthetic import sample_markers, synthetic_pitch
+    from jaxthrow.throwing.synthetic import sample_markers, synthetic_pitch
 
     return [
         sample_markers(synthetic_pitch(seed=i), rate=360.0, noise_mm=1.0, seed=1000 + i) for i in range(n)
@@ -94,15 +94,15 @@ def _stages(config, known):
     import jax
     import jax.numpy as jnp
 
-    from jaxthrow import _guards
-    from jaxthrow import pipeline as pl
-    from jaxthrow.dynamics import assume_structure, joint_loads, rnea
-    from jaxthrow.iaa import induced_and_component_accelerations
-    from jaxthrow.ik import inverse_kinematics
-    from jaxthrow.kinematics import marker_positions
-    from jaxthrow.models import release_ball
-    from jaxthrow.signal import spline_eval, spline_fit
-    from jaxthrow.simulate import marker_errors_mm, resimulate
+    from jaxthrow.analysis import pipeline as pl
+    from jaxthrow.analysis.iaa import induced_and_component_accelerations
+    from jaxthrow.analysis.ik import inverse_kinematics
+    from jaxthrow.analysis.signal import spline_eval, spline_fit
+    from jaxthrow.analysis.simulate import marker_errors_mm, resimulate
+    from jaxthrow.rbd import _guards
+    from jaxthrow.rbd.dynamics import assume_structure, joint_loads, rnea
+    from jaxthrow.rbd.kinematics import marker_positions
+    from jaxthrow.throwing.models import release_ball
 
     def ik(model, X, q0, W):
         return inverse_kinematics(model, X, weights=W, q0=q0, iterations=config.iterations).q
@@ -157,11 +157,12 @@ def bench(trials, config, chunk, repeats, label):
     import jax
     import jax.numpy as jnp
 
-    from jaxthrow import batch, checks
-    from jaxthrow.dynamics import common_structure
-    from jaxthrow.models import release_ball
-    from jaxthrow.pipeline import prepare, run_prepared
-    from jaxthrow.results import Results, trial_dataset
+    from jaxthrow import batch
+    from jaxthrow.analysis import checks
+    from jaxthrow.analysis.pipeline import prepare, run_prepared
+    from jaxthrow.analysis.results import Results, trial_dataset
+    from jaxthrow.rbd.dynamics import common_structure
+    from jaxthrow.throwing.models import release_ball
 
     n, rows = len(trials), []
     t = time.perf_counter()
@@ -248,8 +249,8 @@ def bench_dynamics(prepared, analyses, repeats):
     import jax
 
     import jaxthrow as jt
-    from jaxthrow.models import release_ball
-    from jaxthrow.pipeline import _frame
+    from jaxthrow.analysis.pipeline import _frame
+    from jaxthrow.throwing.models import release_ball
 
     def id_iaa(model, t, q, qd, qdd):
         m = release_ball(model, t >= 0.0)
@@ -286,7 +287,7 @@ def bench_pinocchio(prepared, analyses, repeats, ia_ref):
     from scipy.linalg import cho_factor, cho_solve
 
     import jaxthrow as jt
-    from jaxthrow.models import release_ball
+    from jaxthrow.throwing.models import release_ball
 
     work = []
     for p, a in zip(prepared, analyses):
@@ -360,8 +361,9 @@ def _thread_steps(files, out, config, read, chunk, threads):
     did), then written."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from jaxthrow import batch, pipeline
-    from jaxthrow.results import Results
+    from jaxthrow import batch
+    from jaxthrow.analysis import pipeline
+    from jaxthrow.analysis.results import Results
 
     step = chunk * threads
     with ThreadPoolExecutor(threads) as pool:
@@ -429,9 +431,10 @@ def bench_cluster(n, chunk, repeats):
     import distributed
     import jax
 
-    from jaxthrow import _cache, batch, cluster
+    from jaxthrow import batch, cluster
+    from jaxthrow.analysis.config import Config
     from jaxthrow.cli import read_trial
-    from jaxthrow.config import Config
+    from jaxthrow.rbd import _cache
 
     root, files, table = cluster_inputs(n)
     config = Config(metadata=str(table))
@@ -560,7 +563,7 @@ def main(argv=None):
 
     import jax
 
-    from jaxthrow.config import Config
+    from jaxthrow.analysis.config import Config
 
     threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     print(

@@ -29,11 +29,12 @@ import jax
 import numpy as np
 from timing import median_time
 
-from jaxthrow import Config, pipeline, read_c3d
+from jaxthrow import Config, read_c3d
 from jaxthrow import sensitivity as S
+from jaxthrow.analysis import pipeline
+from jaxthrow.analysis.results import trial_name
 from jaxthrow.io import bundled_trials
-from jaxthrow.results import trial_name
-from jaxthrow.synthetic import synthetic_pitch
+from jaxthrow.throwing.synthetic import synthetic_pitch
 
 
 def timed(fn, repeats):

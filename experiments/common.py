@@ -13,7 +13,7 @@ import numpy as np
 
 import jaxthrow
 from jaxthrow.io import bundled_trials
-from jaxthrow.synthetic import sample_markers, synthetic_pitch
+from jaxthrow.throwing.synthetic import sample_markers, synthetic_pitch
 
 BSIP = "ae1992"
 SYNTHETIC_CONFIG = jaxthrow.Config(
@@ -78,7 +78,7 @@ def pct(ours: float, theirs: float) -> str:
 
 def truth_peaks(pitch, window=(-0.25, 0.05)) -> dict[str, float]:
     """Peak shoulder-IR and elbow-extension velocities (deg/s) of the synthetic pitch's exact motion."""
-    from jaxthrow.models import HIRASHIMA_DOFS
+    from jaxthrow.throwing.models import HIRASHIMA_DOFS
 
     t = np.asarray(pitch.t)
     k = (t >= window[0]) & (t <= window[1])

@@ -22,8 +22,8 @@ import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from .config import Config, load_config
-from .results import SUMMARY_COLUMNS, Results, load
+from .analysis.config import Config, load_config
+from .analysis.results import SUMMARY_COLUMNS, Results, load
 
 TRIALS = "trials"
 
@@ -94,7 +94,7 @@ def run_step(
     failure), analyse them (one compiled call of ``chunk`` trials, padded) and save each trial's folder.
     Returns the files done and ``{file: why}`` of those that failed (their stale folders removed: a ``--force``
     rerun's). Run in the batch's process, or by a cluster's worker (:mod:`jaxthrow.cluster`)."""
-    from .pipeline import analyze_many
+    from .analysis.pipeline import analyze_many
 
     trials, failures = [], {}
     for p in paths:

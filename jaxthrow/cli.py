@@ -154,8 +154,8 @@ def read_trial(path: str | os.PathLike, units: str | None = None):
 
 
 def _config(args):
-    from .config import load_config
-    from .mapping import load_mapping
+    from .analysis.config import load_config
+    from .throwing.mapping import load_mapping
 
     overrides = {}
     if args.mapping:
@@ -169,13 +169,13 @@ def _config(args):
     if getattr(args, "metadata", None):
         overrides["metadata"] = str(Path(args.metadata).resolve())
     if getattr(args, "cache_dir", None) is not None:
-        from . import _cache
+        from .rbd import _cache
 
         _cache.configure(args.cache_dir)
     config = load_config(args.config, **overrides)
     load_mapping(config.mapping)  # a bad mapping is refused before any work
     if config.metadata is not None:  # a bad table too
-        from . import metadata
+        from .throwing import metadata
 
         metadata.read_table(config.metadata, metadata.columns(config))
     return config
@@ -183,7 +183,7 @@ def _config(args):
 
 def trial_units(config) -> str:
     """The unit of CSV files and header-less TRC files: ``markers.units`` (``--units``), else the mapping's."""
-    from .mapping import load_mapping
+    from .throwing.mapping import load_mapping
 
     return config.units or load_mapping(config.mapping).units
 
@@ -201,8 +201,8 @@ class _Progress:
 
 def _analyze(args) -> int:
     from . import report
-    from .pipeline import analyze
-    from .results import read_as
+    from .analysis.pipeline import analyze
+    from .analysis.results import read_as
 
     config = _config(args)
     trial = read_trial(args.file, trial_units(config))

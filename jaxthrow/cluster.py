@@ -55,7 +55,7 @@ def local_cluster(workers: int, **kwargs) -> Iterator:
     use this process's compilation cache folder (or none, as here). ``kwargs``: ``LocalCluster``'s."""
     import jax
 
-    from . import _cache
+    from .rbd import _cache
 
     if workers < 1:
         raise ValueError(f"workers = {workers}: expected a positive number of worker processes")
@@ -135,7 +135,7 @@ def batch_task(paths: Sequence[str], out: str, config, read: Callable, chunk: in
 
 def analyze_task(trials: Sequence, config, chunk: int):
     """On a worker: stages 1-8 of one chunk of trials, ``(prepared, analyses, failures)``."""
-    from .pipeline import prepare_many, run_prepared
+    from .analysis.pipeline import prepare_many, run_prepared
 
     with _ONE:
         prepared, failures = prepare_many(trials, config)
@@ -217,8 +217,8 @@ def analyze_many(
     """:func:`jaxthrow.pipeline.analyze_many` with each chunk of ``chunk`` trials a task on ``client``'s workers
     (:func:`analyze_task`); the trials are sent to the workers, the results come back (nothing is written).
     The same :class:`jaxthrow.results.Results`, bit for bit, as in one process with the same chunks."""
-    from .pipeline import trial_datasets
-    from .results import Results
+    from .analysis.pipeline import trial_datasets
+    from .analysis.results import Results
 
     parts = [list(trials[i : i + chunk]) for i in range(0, len(trials), chunk)]
     results: dict[int, tuple] = {}

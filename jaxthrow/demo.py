@@ -21,10 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import report
-from .config import Config
-from .models import release_ball
-from .pipeline import analyze, clinical_moments
-from .synthetic import lab_mapping, lab_model, sample_markers, synthetic_pitch
+from .analysis.config import Config
+from .analysis.pipeline import analyze, clinical_moments
+from .throwing.models import release_ball
+from .throwing.synthetic import lab_mapping, lab_model, sample_markers, synthetic_pitch
 
 RATE_HZ = 360.0
 NOISE_MM = 1.0

@@ -25,7 +25,7 @@ import xarray as xr
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from .pipeline import PRESCRIBED_DOFS
+from .analysis.pipeline import PRESCRIBED_DOFS
 
 TRANSLATIONS = ("trunk_FB", "trunk_UD", "trunk_RL")
 TRUNK = ("trunk_FB", "trunk_UD", "trunk_RL", "trunk_PA", "trunk_LM", "trunk_LR")

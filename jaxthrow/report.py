@@ -17,7 +17,7 @@ import numpy as np
 import xarray as xr
 
 from . import plots
-from .results import Results, load, read_as
+from .analysis.results import Results, load, read_as
 
 DEG = 180.0 / np.pi
 KEY_DOFS = ("trunk_FB", "trunk_LR", "shoulder_IE", "elbow_EF", "wrist_FE")

@@ -39,8 +39,6 @@ from matplotlib.figure import Figure
 
 import jaxthrow as jt
 import jaxthrow.io
-import jaxthrow.mapping
-import jaxthrow.pipeline
 from jaxthrow import plots
 
 OUT = Path(os.environ["TOUR_OUT"]) if "TOUR_OUT" in os.environ else None  # where the script run saves figures

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 import jaxthrow as jt
-from jaxthrow import calibration, pipeline, synthetic
-from jaxthrow.config import Config
-from jaxthrow.mapping import load_mapping
+from jaxthrow import synthetic
+from jaxthrow.analysis import calibration, pipeline
+from jaxthrow.analysis.config import Config
+from jaxthrow.throwing.mapping import load_mapping
 
 CFG = Config(mapping="driveline", handedness="right", body_mass_kg=88.0, method="metadata")
 ARM = ("RUPA", "RELB", "RMELB", "RFRM", "RWRA", "RWRB")  # on the upper arm and forearm (RFIN: below)

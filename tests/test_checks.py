@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import jaxthrow as jt
-from jaxthrow import checks, pipeline, synthetic
+from jaxthrow import synthetic
+from jaxthrow.analysis import checks, pipeline
+from jaxthrow.analysis.config import Config
 from jaxthrow.cli import main
-from jaxthrow.config import Config
 
 SYNTH = Config(mapping="virtual", handedness="right", body_mass_kg=88.0, method="metadata", cutoff_hz=20.0)
 

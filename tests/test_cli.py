@@ -8,9 +8,9 @@ import shutil
 
 import pytest
 
+from jaxthrow.analysis.results import SUMMARY_COLUMNS
 from jaxthrow.cli import main
 from jaxthrow.io import bundled_trials
-from jaxthrow.results import SUMMARY_COLUMNS
 
 
 def _run(argv):

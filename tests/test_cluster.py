@@ -18,11 +18,13 @@ import numpy as np
 import pytest
 
 import jaxthrow as jt
-from jaxthrow import _cache, batch, cluster, pipeline
+from jaxthrow import batch, cluster
+from jaxthrow.analysis import pipeline
+from jaxthrow.analysis.config import Config
+from jaxthrow.analysis.results import load
 from jaxthrow.cli import main, read_trial
-from jaxthrow.config import Config
 from jaxthrow.io import bundled_trials, read_c3d
-from jaxthrow.results import load
+from jaxthrow.rbd import _cache
 
 distributed = pytest.importorskip("distributed")
 

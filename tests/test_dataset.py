@@ -16,11 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jaxthrow import _cache, gaps, metadata
+from jaxthrow.analysis import gaps
+from jaxthrow.analysis.config import Config, load_config
 from jaxthrow.cli import main
-from jaxthrow.config import Config, load_config
 from jaxthrow.io import Gap, Trial, bundled_trials
-from jaxthrow.mapping import load_mapping
+from jaxthrow.rbd import _cache
+from jaxthrow.throwing import metadata
+from jaxthrow.throwing.mapping import load_mapping
 
 OBP = """user,session,session_pitch,session_mass_kg,session_height_m,age_yrs,playing_level,pitch_speed_mph,filename_new,modelname_new
 874,1562,1562_1,95.7096,1.8542,20.81,college,91.8,000874_001562_73_211_003_FF_918.c3d,000874_001562_model.c3d

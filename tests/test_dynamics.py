@@ -12,9 +12,9 @@ from jax.test_util import check_grads
 from trees import random_rotation, random_tree
 
 import jaxthrow as jt
-from jaxthrow import _scalar as sc
-from jaxthrow import _world
-from jaxthrow import dynamics as dyn
+from jaxthrow.rbd import _scalar as sc
+from jaxthrow.rbd import _world
+from jaxthrow.rbd import dynamics as dyn
 
 N_TREES, N_STATES = 10, 20
 N_TREES_CI = 2  # trees of test_against_pinocchio in CI (3-8 DOFs, branching); the slow tier runs N_TREES more

@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 import jaxthrow as jt
-from jaxthrow import _cache, _guards, pipeline
-from jaxthrow import dynamics as dyn
-from jaxthrow.config import Config
+from jaxthrow.analysis import pipeline
+from jaxthrow.analysis.config import Config
 from jaxthrow.io import bundled_trials
-from jaxthrow.models import release_ball
+from jaxthrow.rbd import _cache, _guards
+from jaxthrow.rbd import dynamics as dyn
+from jaxthrow.throwing.models import release_ball
 
 
 def callbacks(fn, *args):
@@ -121,7 +122,7 @@ def test_pipeline_programs_hold_no_callback():
 
 _EXPORT = """
 import numpy as np, jax.numpy as jnp
-from jaxthrow import _cache
+from jaxthrow.rbd import _cache
 traced = []
 def fn(x):
     traced.append(1)

@@ -8,9 +8,9 @@ import pytest
 from trees import random_inertia
 
 import jaxthrow as jt
-from jaxthrow import iaa
-from jaxthrow.models import HIRASHIMA_DOFS, release_ball
-from jaxthrow.synthetic import evaluate, trajectory
+from jaxthrow.analysis import iaa
+from jaxthrow.throwing.models import HIRASHIMA_DOFS, release_ball
+from jaxthrow.throwing.synthetic import evaluate, trajectory
 
 J, S = jt.Joint, jt.Segment
 P, Rv = jt.model.PRISMATIC, jt.model.REVOLUTE

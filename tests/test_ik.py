@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from jaxthrow import synthetic
-from jaxthrow.ik import initial_pose, inverse_kinematics, tait_bryan
-from jaxthrow.kinematics import marker_positions
-from jaxthrow.models import hirashima2008, sample_state
+from jaxthrow.analysis.ik import initial_pose, inverse_kinematics, tait_bryan
+from jaxthrow.rbd.kinematics import marker_positions
+from jaxthrow.throwing.models import hirashima2008, sample_state
 
 RATE = 200.0
 ARM = ("shoulder_FE", "shoulder_ED", "shoulder_IE", "elbow_EF", "elbow_PS", "wrist_FE", "wrist_UR")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from jaxthrow.io import Gap, bundled_trials, read_c3d
-from jaxthrow.mapping import map_markers, throwing_side
-from jaxthrow.models import HIRASHIMA_MARKERS, hirashima2008_from_markers
+from jaxthrow.throwing.mapping import map_markers, throwing_side
+from jaxthrow.throwing.models import HIRASHIMA_MARKERS, hirashima2008_from_markers
 
 NEEDED = (
     "C7",

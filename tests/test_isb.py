@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxthrow as jt
-from jaxthrow import isb
+from jaxthrow.analysis import isb
 from jaxthrow.io import bundled_trials, driveline_dir
 
 # Driveline's poi_metrics.csv row for session_pitch 1031_2 (openbiomechanics, baseball_pitching/data/poi).

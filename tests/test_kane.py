@@ -21,7 +21,7 @@ from trees import random_inertia, random_rotation, random_tree
 
 import jaxthrow as jt
 from jaxthrow import kane
-from jaxthrow.models import LIU_GAO_DOFS, liu_gao, liu_gao_from_hirashima
+from jaxthrow.throwing.models import LIU_GAO_DOFS, liu_gao, liu_gao_from_hirashima
 
 CACHE = Path(__file__).parent / "_cache" / "kane_liu_gao_sympy.py"
 TOL = 1e-9

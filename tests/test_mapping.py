@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from jaxthrow.io import bundled_trials, read_c3d
-from jaxthrow.mapping import load_mapping, map_markers, mappings_dir
-from jaxthrow.models import HIRASHIMA_MARKERS
+from jaxthrow.throwing.mapping import load_mapping, map_markers, mappings_dir
+from jaxthrow.throwing.models import HIRASHIMA_MARKERS
 
 LEFT_HANDED = "001002_003132_72_216_001_FF_924.c3d"
 

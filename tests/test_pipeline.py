@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 import jaxthrow as jt
-from jaxthrow import pipeline, synthetic
-from jaxthrow.config import Config, load_config
+from jaxthrow import synthetic
+from jaxthrow.analysis import pipeline
+from jaxthrow.analysis.config import Config, load_config
 from jaxthrow.io import bundled_trials, driveline_dir
 
 SYNTH = Config(mapping="virtual", handedness="right", body_mass_kg=88.0, method="metadata")

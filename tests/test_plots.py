@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from scipy.special import erf
 
 from jaxthrow import plots, synthetic
-from jaxthrow.models import HIRASHIMA_DOFS
+from jaxthrow.throwing.models import HIRASHIMA_DOFS
 
 COMPONENTS = ("A0", "A1", "A2", "A3", "B0", "B1", "B2", "Bg0", "Bg1", "Bg2", "Bg3", "C0", "C1", "C2", "C3")
 MARKERS = ("T-LOW", "T-UP", "SHO", "ELB", "WR-R", "WR-U", "MP")

@@ -14,7 +14,7 @@ import xarray as xr
 import jaxthrow as jt
 from jaxthrow import report, synthetic
 from jaxthrow.cli import main
-from jaxthrow.mapping import mappings_dir
+from jaxthrow.throwing.mapping import mappings_dir
 
 
 def _run(argv, cwd):

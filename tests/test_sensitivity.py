@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxthrow import sensitivity as S
-from jaxthrow.synthetic import evaluate, sample_markers, synthetic_pitch
+from jaxthrow.throwing.synthetic import evaluate, sample_markers, synthetic_pitch
 
 T_START = -0.02  # a short window keeps the forward simulations cheap
 WIDTH, CENTRE = 0.01, -0.01

@@ -9,9 +9,9 @@ import pytest
 
 import jaxthrow as jt
 from jaxthrow import synthetic
-from jaxthrow.model import PRISMATIC, REVOLUTE
-from jaxthrow.signal import spline_eval, spline_fit
-from jaxthrow.simulate import marker_errors_mm, resimulate
+from jaxthrow.analysis.signal import spline_eval, spline_fit
+from jaxthrow.analysis.simulate import marker_errors_mm, resimulate
+from jaxthrow.rbd.model import PRISMATIC, REVOLUTE
 
 
 @pytest.fixture(scope="module")

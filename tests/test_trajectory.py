@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxthrow as jt
-from jaxthrow._trajectory import (
+from jaxthrow.analysis._trajectory import (
     banded_cholesky_solve,
     difference_bands,
     discrepancy_weight,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jaxthrow.io import Gap, bundled_trials, read_c3d, read_csv_markers, read_trc
-from jaxthrow.mapping import map_markers
+from jaxthrow.throwing.mapping import map_markers
 
 N = 120  # frames written
 

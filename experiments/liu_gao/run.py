@@ -29,12 +29,12 @@ from common import analyse_all, log, session_pitch, table
 
 import jaxthrow as jt
 from jaxthrow import kane, plots
-from jaxthrow.ik import initial_pose, levenberg_marquardt, tait_bryan
-from jaxthrow.mapping import map_markers
-from jaxthrow.model import PRISMATIC
-from jaxthrow.models import hirashima2008_from_markers, liu_gao_from_hirashima
-from jaxthrow.pipeline import CLINICAL_DOFS
-from jaxthrow.signal import filtfilt
+from jaxthrow.analysis.ik import initial_pose, levenberg_marquardt, tait_bryan
+from jaxthrow.analysis.pipeline import CLINICAL_DOFS
+from jaxthrow.analysis.signal import filtfilt
+from jaxthrow.rbd.model import PRISMATIC
+from jaxthrow.throwing.mapping import map_markers
+from jaxthrow.throwing.models import hirashima2008_from_markers, liu_gao_from_hirashima
 
 # (DOF, positive direction, negative direction) of the torques Liu & Gao plot
 TORQUES = (

@@ -29,8 +29,8 @@ import optax
 from run import HERE, log, pitches, render
 
 from jaxthrow import sensitivity as S
-from jaxthrow.pipeline import clinical_moments
-from jaxthrow.simulate import resimulate
+from jaxthrow.analysis.pipeline import clinical_moments
+from jaxthrow.analysis.simulate import resimulate
 
 DOFS = ("trunk_LR", "shoulder_FE", "shoulder_IE", "elbow_EF", "wrist_FE")
 MAX_AMPLITUDE, MAX_SHIFT = 0.1, 0.005  # +-10 % torque, +-5 ms

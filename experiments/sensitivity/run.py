@@ -23,11 +23,12 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxthrow import Config, pipeline, read_c3d
+from jaxthrow import Config, read_c3d
 from jaxthrow import sensitivity as S
+from jaxthrow.analysis import pipeline
+from jaxthrow.analysis.results import trial_name
 from jaxthrow.io import bundled_trials
-from jaxthrow.results import trial_name
-from jaxthrow.synthetic import lab_model, synthetic_pitch
+from jaxthrow.throwing.synthetic import lab_model, synthetic_pitch
 
 HERE = Path(__file__).parent
 SEG = S.INERTIAL_SEGMENTS

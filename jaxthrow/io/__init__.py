@@ -1,6 +1,6 @@
 """File formats at the edge of the pipeline (NumPy, never traced): C3D, TRC and CSV markers and the bundled pitches."""
 
-from ..trial import Gap, Trial
+from ..throwing.trial import Gap, Trial
 from .c3d import bundled_trials, driveline_dir, read_c3d
 from .trc import read_csv_markers, read_trc
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import ezc3d
 import numpy as np
 
-from .. import metadata
-from ..trial import UNITS, Trial
+from ..throwing import metadata
+from ..throwing.trial import UNITS, Trial
 
 _PREFIX = re.compile(r"^(?:.*:)?(?:Skeleton_\d+_)?")
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..trial import UNITS, Trial
+from ..throwing.trial import UNITS, Trial
 from .c3d import strip_prefixes
 
 _AXIS = re.compile(r"^(.+)[_.]([xyzXYZ])$")

@@ -28,11 +28,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .dynamics import assume_structure, bias_terms, crba, rnea, structure
+from ..rbd.dynamics import assume_structure, bias_terms, crba, rnea, structure
+from ..rbd.kinematics import marker_positions
+from ..rbd.model import Model
+from ..throwing.models import release_ball
 from .ik import inverse_kinematics
-from .kinematics import marker_positions
-from .model import Model
-from .models import release_ball
 from .pipeline import RESIM_DT, clinical_moments
 from .signal import Spline, filtfilt, spline_eval, spline_fit
 from .simulate import resimulate

@@ -40,9 +40,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .kinematics import marker_positions, world_poses
-from .model import Model
-from .models import rot_x
+from ..rbd.kinematics import marker_positions, world_poses
+from ..rbd.model import Model
+from ..throwing.models import rot_x
 
 ITERATIONS = 100  # Levenberg-Marquardt steps at most
 RTOL = 1e-7  # converged when a step lowers the cost by less than this fraction

@@ -47,9 +47,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..rbd.model import PRISMATIC, REVOLUTE, Joint, Model, Point, Segment
 from ._liu_gao import LIU_GAO_DOFS, liu_gao, liu_gao_from_hirashima  # noqa: F401  (re-exported: the 7-DOF arm)
 from .bsip import Table, limb_segment, load_table
-from .model import PRISMATIC, REVOLUTE, Joint, Model, Point, Segment
 
 HIRASHIMA_DOFS = (
     "trunk_FB", "trunk_UD", "trunk_RL", "trunk_PA", "trunk_LM", "trunk_LR",

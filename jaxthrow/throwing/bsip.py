@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .model import Segment
+from ..rbd.model import Segment
 
 SEXES = ("male", "female")
 AXES = ("sagittal", "transverse", "longitudinal")

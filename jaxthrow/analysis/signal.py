@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _guards
+from ..rbd import _guards
 
 DEFAULT_ORDER = 2
 DEFAULT_FC_GRID = np.arange(1.0, 30.0 + 0.25, 0.5)

@@ -35,9 +35,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .dynamics import rnea
-from .kinematics import marker_positions
-from .model import Model, Point
+from ..rbd.dynamics import rnea
+from ..rbd.kinematics import marker_positions
+from ..rbd.model import Model, Point
 from .models import HIRASHIMA_DOFS, HIRASHIMA_MARKERS, hirashima2008, release_ball
 from .trial import Gap, Trial
 

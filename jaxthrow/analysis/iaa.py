@@ -39,10 +39,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from . import _guards, _world
-from . import _scalar as sc
-from . import spatial as sp
-from .dynamics import (
+from ..rbd import _guards, _world
+from ..rbd import _scalar as sc
+from ..rbd import spatial as sp
+from ..rbd.dynamics import (
     _bias,
     _crba,
     _lifted,
@@ -55,9 +55,9 @@ from .dynamics import (
     differentiated_as,
     mass_matrix_solve,
 )
-from .kinematics import BaseMotion, ancestor_matrix, outward
-from .kinematics import frame as world_frame
-from .model import PRISMATIC, Model
+from ..rbd.kinematics import BaseMotion, ancestor_matrix, outward
+from ..rbd.kinematics import frame as world_frame
+from ..rbd.model import PRISMATIC, Model
 
 VELOCITY_COMPONENT_NAMES = (
     "A0", "A1", "A2", "A3", "B0", "B1", "B2", "Bg0", "Bg1", "Bg2", "Bg3", "C0", "C1", "C2", "C3",

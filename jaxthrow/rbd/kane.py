@@ -26,8 +26,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..throwing._liu_gao import LIU_GAO_DOFS
 from . import spatial as sp
-from ._liu_gao import LIU_GAO_DOFS
 from .dynamics import check_fext
 from .kinematics import BaseMotion, check_vector, forward_kinematics
 from .model import Model

@@ -40,10 +40,10 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import spatial as sp
+from ..rbd import spatial as sp
+from ..rbd.kinematics import BaseMotion, check_vector, forward_kinematics
+from ..rbd.model import REVOLUTE, Joint, Model, Point, Segment
 from .bsip import Table, limb_segment, load_table
-from .kinematics import BaseMotion, check_vector, forward_kinematics
-from .model import REVOLUTE, Joint, Model, Point, Segment
 
 LIU_GAO_DOFS = ("shoulder_AA", "shoulder_IE", "shoulder_FE", "elbow_PS", "elbow_FE", "wrist_UR", "wrist_FE")
 BALL_MASS = 0.145

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..throwing.models import HIRASHIMA_MARKERS
 from .config import Config
-from .models import HIRASHIMA_MARKERS
 
 UNITS_HINT = "are the units right (the mapping's meta.units, markers.units or --units)?"
 

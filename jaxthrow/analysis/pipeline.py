@@ -45,19 +45,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _cache, _guards, _trajectory, calibration, checks, gaps, isb, metadata
+from ..rbd import _cache, _guards
+from ..rbd.dynamics import assume_structure, common_structure, joint_loads, rnea
+from ..rbd.kinematics import BaseMotion, forward_kinematics, marker_positions
+from ..rbd.model import Model, Point
+from ..throwing import metadata
+from ..throwing.mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
+from ..throwing.models import (
+    ELBOW_VARUS,
+    HIRASHIMA_MARKERS,
+    hirashima2008,
+    hirashima2008_from_markers,
+    release_ball,
+)
+from ..throwing.trial import Trial
+from . import _trajectory, calibration, checks, gaps, isb
 from .config import Config
-from .dynamics import assume_structure, common_structure, joint_loads, rnea
 from .iaa import induced_and_component_accelerations, prescribed_accelerations, velocity_components
 from .ik import initial_poses, input_checks, inverse_kinematics
-from .kinematics import BaseMotion, forward_kinematics, marker_positions
-from .mapping import MarkerMapping, lab_name, load_mapping, map_markers, throwing_side
-from .model import Model, Point
-from .models import ELBOW_VARUS, HIRASHIMA_MARKERS, hirashima2008, hirashima2008_from_markers, release_ball
 from .results import Results, trial_dataset, trial_name
 from .signal import filtfilt, residual_cutoff, spline_eval, spline_fit
 from .simulate import marker_errors_mm, resimulate
-from .trial import Trial
 
 JOINTS = ("shoulder", "elbow", "wrist")
 _JOINT_DOF = {"shoulder": "shoulder_FE", "elbow": "elbow_EF", "wrist": "wrist_FE"}  # first DOF of each joint
@@ -773,7 +781,7 @@ def analyze_many(
     then a task on its workers (:func:`jaxthrow.cluster.analyze_many`; the same results).
     """
     if client is not None:
-        from . import cluster
+        from .. import cluster
 
         return cluster.analyze_many(trials, config, client, chunk, progress)
     prepared, failures = prepare_many(trials, config, progress)

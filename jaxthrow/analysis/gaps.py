@@ -15,8 +15,8 @@ import dataclasses
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .mapping import MarkerMapping
-from .trial import Gap, Trial
+from ..throwing.mapping import MarkerMapping
+from ..throwing.trial import Gap, Trial
 
 MARGIN_S = 0.02  # s: room kept around the window for the release estimate and the splines' support
 

@@ -81,7 +81,7 @@ def source_hash() -> str:
     """SHA-256 of the package's Python source: every ``*.py`` file under ``jaxthrow/``, by path and content."""
     if not _SOURCE:
         h = hashlib.sha256()
-        root = Path(__file__).parent
+        root = Path(__file__).parents[1]  # jaxthrow/, above this module's jaxthrow/rbd/
         for p in sorted(root.rglob("*.py")):
             h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
         _SOURCE.append(h.hexdigest())

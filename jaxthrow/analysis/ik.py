@@ -23,9 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _guards
-from .kinematics import marker_positions
-from .model import Model
+from ..rbd import _guards
+from ..rbd.kinematics import marker_positions
+from ..rbd.model import Model
 
 ITERATIONS = 50  # Levenberg-Marquardt steps per frame at most (accepted or rejected)
 TOL = 1e-10  # the Gauss-Newton step at convergence, rad or m (every DOF)

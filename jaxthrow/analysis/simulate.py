@@ -26,8 +26,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _scalar as s
-from .dynamics import (
+from ..rbd import _scalar as s
+from ..rbd.dynamics import (
     _checked,
     _contextual,
     _fast_numbers,
@@ -43,8 +43,8 @@ from .dynamics import (
     _stack,
     _structure_for,
 )
-from .kinematics import check_vector, marker_positions
-from .model import Model
+from ..rbd.kinematics import check_vector, marker_positions
+from ..rbd.model import Model
 from .signal import spline_eval, spline_fit
 
 INTERPOLATIONS = ("spline", "linear")
