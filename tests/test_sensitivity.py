@@ -9,8 +9,8 @@ import pytest
 
 import jaxthrow as jt
 from jaxthrow import sensitivity as S
-from jaxthrow.models import ELBOW_VARUS
-from jaxthrow.synthetic import evaluate, sample_markers, synthetic_pitch
+from jaxthrow.throwing.models import ELBOW_VARUS
+from jaxthrow.throwing.synthetic import evaluate, sample_markers, synthetic_pitch
 
 T_START = -0.02  # a short window keeps the forward simulations cheap
 WIDTH, CENTRE = 0.01, -0.01

@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 
 import jaxthrow as jt
-from jaxthrow import isb
+from jaxthrow.analysis import isb
+from jaxthrow.analysis.results import trial_name
 from jaxthrow.io import bundled_trials
-from jaxthrow.results import trial_name
 
 HERE = Path(__file__).parent
 THORAX = ("C7", "CLAV", "STRN", "T10")
