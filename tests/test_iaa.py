@@ -1,6 +1,8 @@
 """Induced acceleration analysis and the 15-component decomposition of V: identities, a closed-form planar
 arm, and an independent autodiff reference on a 3D chain."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -53,16 +55,17 @@ def _everything(model, released, inverse, q, qd, qdd, tau):
 def results():
     """Random states (ball in hand and released, random torques) and 20 frames of the synthetic pitch from
     -200 to +100 ms (ball in hand before release; the exact state of :func:`synthetic_pitch`, torques by its
-    inverse dynamics), all in one compiled batch."""
+    inverse dynamics), all in one compiled batch. The model is closed over, as the pipeline's stages see theirs
+    (its 0 / +-1 entries folded: the program compiles in about two thirds of the time of one that takes the
+    model as an argument)."""
     rng = np.random.default_rng(2008)
     q, qd, tau = random_states(rng, 20)
     t = np.r_[np.linspace(-0.2, -0.002, 14), np.linspace(0.0, 0.1, 6)]
     qp, qdp, qddp = (np.asarray(x) for x in evaluate(trajectory(0), t))
     released = np.r_[np.arange(20) % 2 == 1, t >= 0]
     inverse = np.arange(40) >= 20
-    run = jax.jit(jax.vmap(_everything, in_axes=(None, 0, 0, 0, 0, 0, 0)))
+    run = jax.jit(jax.vmap(functools.partial(_everything, jt.models.hirashima2008())))
     out = run(
-        jt.models.hirashima2008(),
         released,
         inverse,
         np.r_[q, qp],
