@@ -321,3 +321,51 @@ def sample_markers(
         metadata={"release_time_s": repr(-t0)},
         notes=(f"synthetic pitch (jaxthrow.synthetic), ball release at {-t0:.6g} s after the first frame",),
     )
+
+
+# The static pose labs record before a session (rad; translations m): standing square to the target (trunk_LR 0),
+# T-LOW 1 m up, the arm abducted 90 deg (the model's q = 0), the elbow flexed 90 deg with the forearm pointing
+# forward (+X), the forearm and wrist in their neutral positions.
+STATIC_POSE = {"trunk_UD": 1.0, "elbow_EF": np.pi / 2}
+
+
+def static_trial(
+    model: Model | None = None,
+    pose: dict[str, float] | None = None,
+    duration_s: float = 1.0,
+    rate: float = 360.0,
+    noise_mm: float = 0.0,
+    seed: int = 0,
+    path: str | Path = "<synthetic static>",
+) -> Trial:
+    """A static trial of the thrower ``model`` (default :func:`lab_model`): every marker of the model
+    (``model.marker_names``, metres) held at one pose for ``duration_s`` s at ``rate`` Hz, plus independent
+    Gaussian noise of ``noise_mm`` (mm) per coordinate. ``pose``: DOF name -> value (rad or m), the others 0
+    (default :data:`STATIC_POSE`: arm abducted, elbow flexed 90 deg, as labs record it). ``path``: the trial's
+    file name, quoted in errors."""
+    fn = "static_trial"
+    model = lab_model() if model is None else model
+    pose = STATIC_POSE if pose is None else pose
+    unknown = sorted(set(pose) - set(model.dof_names))
+    if unknown:
+        raise ValueError(f"{fn}: pose names unknown DOF {unknown[0]!r}; DOFs: {', '.join(model.dof_names)}")
+    if not rate > 0 or not duration_s > 0:
+        raise ValueError(f"{fn}: rate = {rate} Hz, duration_s = {duration_s} s, expected both > 0")
+    if not noise_mm >= 0:
+        raise ValueError(f"{fn}: noise_mm = {noise_mm}, expected >= 0")
+    q = np.zeros(model.nq)
+    for name, v in pose.items():
+        q[model.dof_index(name)] = v
+    n = int(np.floor(duration_s * rate + 1e-9)) + 1
+    x = np.array(
+        _markers(model, jnp.tile(jnp.asarray(q), (n, 1)))
+    )  # the frames of a pitch's program, if as many
+    x += np.random.default_rng(seed).normal(0.0, noise_mm * 1e-3, x.shape)
+    x.flags.writeable = False
+    return Trial(
+        path=Path(path),
+        labels=tuple(model.marker_names),
+        markers=x,
+        rate=float(rate),
+        notes=(f"synthetic static trial (jaxthrow.synthetic), {n} frames at one pose",),
+    )
