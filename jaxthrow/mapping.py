@@ -306,14 +306,19 @@ def throwing_side(trial: Trial, mapping: str | os.PathLike | MarkerMapping = "dr
 
 
 def map_markers(
-    trial: Trial, handedness: str | None = None, *, mapping: str | os.PathLike | MarkerMapping = "driveline"
+    trial: Trial,
+    handedness: str | None = None,
+    *,
+    mapping: str | os.PathLike | MarkerMapping = "driveline",
+    toward_target: bool = True,
 ) -> VirtualMarkers:
     """The 13-DOF model's virtual markers from a trial, by the rules of ``mapping`` (a bundled name,
     a path, or a :class:`MarkerMapping`; default the Driveline set).
 
     ``handedness`` ``"right"``/``"left"``, or ``None`` to detect it with :func:`throwing_side`.
     Raises ``ValueError`` naming the file for a missing marker or one with gaps, an unknown
-    handedness, coinciding joint-centre axis markers, and a hand that does not move toward the target.
+    handedness, coinciding joint-centre axis markers, and (``toward_target``: a throw, not a static trial) a
+    hand that does not move toward the target.
     """
     mp = _mapping(mapping)
     if handedness is None:
@@ -348,7 +353,7 @@ def map_markers(
 
     v = np.gradient(out["MP"], 1.0 / trial.rate, axis=0)
     k = int(np.argmax(np.linalg.norm(v, axis=1)))
-    if v[k, 0] <= 0:
+    if toward_target and v[k, 0] <= 0:
         raise ValueError(
             f"{trial.path}: at its peak speed (frame {k}) the hand moves along {np.round(v[k], 1).tolist()} "
             f"m/s (model axes), expected {mp.target} toward the target ({mp.frame})"

@@ -85,7 +85,8 @@ class Prepared(NamedTuple):
     markers' IK ``weights (nm,)``, the subject ``calibration`` (``None`` without lab markers) and ``driveline``,
     Driveline's three arm metrics from the lab markers (:func:`jaxthrow.isb.driveline_metrics`; ``None`` where
     the mapping lacks their markers), and the ``filled_gaps`` of the markers the mapping reads
-    (:class:`jaxthrow.io.Gap`, frames of the file; :mod:`jaxthrow.gaps`)."""
+    (:class:`jaxthrow.io.Gap`, frames of the file; :mod:`jaxthrow.gaps`); ``static_file``: the static trial whose
+    frames calibrated the subject (:func:`calibrate_static`; ``""``: the trial's own frames, or no calibration)."""
 
     trial: Trial
     markers: np.ndarray
@@ -100,6 +101,7 @@ class Prepared(NamedTuple):
     driveline: isb.DrivelineMetrics | None = None
     filled_gaps: tuple = ()
     margin: int = 0  # grid frames of markers before and after the window (ik.method = "trajectory")
+    static_file: str = ""  # the static trial the subject was calibrated from ("": the trial's own frames)
 
 
 def margin_frames(config: Config) -> int:
@@ -184,8 +186,35 @@ def _lab_markers(config: Config, mp: MarkerMapping, where: str) -> bool:
     return config.ik_markers == "lab" or (config.ik_markers == "auto" and bool(mp.lab_markers))
 
 
-def prepare(trial: Trial, config: Config = Config()) -> Prepared:
-    """Stages 1-5 of one trial. Raises ``ValueError`` naming the file for every user-facing problem."""
+def _filter_settings(where: str, n_frames: int, fs: float, config: Config) -> tuple[tuple, float | None]:
+    """The filter's residual-analysis grid and fixed cutoff (``None``: residual analysis) for a trial of
+    ``n_frames`` at ``fs`` Hz; ``ValueError`` naming ``where`` for a trial too short to filter or a cutoff at or
+    above Nyquist."""
+    need = 3 * (config.order + 1) + 1
+    if n_frames < max(need, 4):
+        raise ValueError(f"{where}: {n_frames} frames; filtering needs at least {max(need, 4)}")
+    grid = config.fc_grid(fs)
+    if config.cutoff_hz == "residual" and grid[-1] >= fs / 2:
+        raise ValueError(
+            f"{where}: filter.residual_grid_hz reaches {grid[-1]:g} Hz, not below the Nyquist "
+            f"frequency {fs / 2:g} Hz of this {fs:g} Hz trial"
+        )
+    if config.cutoff_hz != "residual" and not config.cutoff_hz < fs / 2:
+        raise ValueError(
+            f"{where}: filter.cutoff_hz = {config.cutoff_hz} Hz, not below Nyquist {fs / 2:g} Hz"
+        )
+    return grid, None if config.cutoff_hz == "residual" else float(config.cutoff_hz)
+
+
+def prepare(trial: Trial, config: Config = Config(), *, static: Trial | None = None) -> Prepared:
+    """Stages 1-5 of one trial. Raises ``ValueError`` naming the file for every user-facing problem.
+
+    ``static``: a static trial of the same subject (same mapping, same throwing hand). The subject's lengths,
+    shoulder centre, elbow axes and lab-marker offsets are then calibrated from its frames
+    (:func:`calibrate_static`) and held fixed for this trial, whose start poses come from a pose-only fit
+    (:func:`fit_poses`); without it (``None``) they are calibrated from this trial's own frames
+    (:func:`calibrate_subject`). Needs lab markers (``ik.markers``); ``ValueError`` naming the static file for
+    a static trial that cannot serve (:func:`calibrate_static`)."""
     where = str(trial.path)
     trial = metadata.for_trial(trial, config)
     mass = config.body_mass_kg if config.body_mass_kg is not None else trial.body_mass
@@ -198,25 +227,18 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     hand = hand or trial.metadata.get("handedness")
     mp = load_mapping(config.mapping)
     lab = _lab_markers(config, mp, where)
+    if static is not None and not lab:
+        raise ValueError(
+            f"{static.path}: a static trial has no use with ik.markers = '{config.ik_markers}' and the mapping "
+            f"{mp.path} (the IK fits the seven virtual markers, and the subject's model comes from {where}'s own); "
+            "use a mapping with a [lab] section and ik.markers = 'lab' or 'auto', or leave out the static trial"
+        )
     trial, hand, filled, first = fill_and_place_gaps(trial, mp, hand, config)
     vm = map_markers(trial, hand, mapping=mp)
     names = HIRASHIMA_MARKERS + (tuple(vm.lab) if lab else ())
     X = np.stack([vm.markers[n] for n in HIRASHIMA_MARKERS] + [vm.lab[n] for n in names[7:]], axis=1)
     fs = float(trial.rate)
-    need = 3 * (config.order + 1) + 1
-    if trial.n_frames < max(need, 4):
-        raise ValueError(f"{where}: {trial.n_frames} frames; filtering needs at least {max(need, 4)}")
-    grid = config.fc_grid(fs)
-    if config.cutoff_hz == "residual" and grid[-1] >= fs / 2:
-        raise ValueError(
-            f"{where}: filter.residual_grid_hz reaches {grid[-1]:g} Hz, not below the Nyquist "
-            f"frequency {fs / 2:g} Hz of this {fs:g} Hz trial"
-        )
-    if config.cutoff_hz != "residual" and not config.cutoff_hz < fs / 2:
-        raise ValueError(
-            f"{where}: filter.cutoff_hz = {config.cutoff_hz} Hz, not below Nyquist {fs / 2:g} Hz"
-        )
-    cutoff = None if config.cutoff_hz == "residual" else float(config.cutoff_hz)
+    grid, cutoff = _filter_settings(where, trial.n_frames, fs, config)
     Xf, fc = _filter(X, cutoff, fs, grid, config.order, where)
     Xf, fc = np.asarray(Xf), np.asarray(fc)
 
@@ -260,9 +282,14 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
     cal = None
     if lab:
         spec = {lab_name(m.name): m for m in mp.lab_markers}
-        model, q0, cal = calibrate_subject(
-            model, Xw, q0, [spec[n] for n in names[7:]], grid - release, config, float(mass), where
-        )
+        markers = [spec[n] for n in names[7:]]
+        if static is None:
+            model, q0, cal = calibrate_subject(
+                model, Xw, q0, markers, grid - release, config, float(mass), where
+            )
+        else:
+            model, cal = calibrate_static(static, markers, vm.handedness, config, float(mass))
+            q0 = fit_poses(model, Xw, initial_poses(model, virtual), markers, grid - release, config, where)
         weights = np.array([0.0] * 7 + [spec[n].weight for n in names[7:]])
     else:
         q0, weights = q0[0], np.ones(7)
@@ -292,6 +319,7 @@ def prepare(trial: Trial, config: Config = Config()) -> Prepared:
         driveline,
         filled,
         pad,
+        "" if static is None else str(static.path),
     )
 
 
@@ -354,6 +382,24 @@ def calibrate_subject(
     axes and offsets. ``q0``: the calibration's poses, splined onto the grid. ``ValueError`` naming ``where``
     if the calibration does not converge.
     """
+    guess, sd, weights, names = _calibration_guess(model, X, q_init, lab, config)
+    idx = _calibration_frames(len(t), config)
+    prior = _prior(model, config, sd)
+    cal = _calibrated(guess, X[idx], weights, q_init[idx], prior, config, names, where)
+    fitted = _rebuilt(model, cal, lab, names, config, body_mass)
+    q0 = np.asarray(_resample(t[idx], cal.q, t, where)[0])
+    return fitted, q0, cal
+
+
+def _calibration_frames(n: int, config: Config) -> np.ndarray:
+    """The ``calibration.frames`` frames of ``n``, evenly spaced (fewer where ``n`` is smaller)."""
+    return np.unique(np.linspace(0, n - 1, config.calibration_frames).round().astype(int))
+
+
+def _calibration_guess(model: Model, X, q_init, lab, config: Config):
+    """The calibration's start (:func:`calibrate_subject`): ``(guess, sd, weights, names)``, ``model`` with the
+    lab markers at their guessed offsets, each offset coordinate's prior ``sd (nm, 3)`` (m), the markers'
+    weights and names."""
     names = tuple(model.marker_names) + tuple(lab_name(m.name) for m in lab)
     guess = model.with_markers([Point(n, m.body) for n, m in zip(names[7:], lab)])
     ef = np.sin(q_init[:, model.dof_index("elbow_EF")]) ** 2
@@ -366,30 +412,49 @@ def calibrate_subject(
     offset[:7] = np.asarray(model.marker_offset)
     guess = eqx.tree_at(lambda m: m.marker_offset, guess, jnp.asarray(offset))
     weights = np.array([0.0] * 7 + [m.weight for m in lab])
-    idx = np.unique(np.linspace(0, len(t) - 1, config.calibration_frames).round().astype(int))
-    prior = calibration.Prior(
+    return guess, sd, weights, names
+
+
+def _prior(model: Model, config: Config, sd, length=None, angle=None, pronation=None) -> calibration.Prior:
+    """The calibration's :class:`jaxthrow.calibration.Prior` from ``config``, the offsets' ``sd (nm, 3)`` (m);
+    ``length`` (m), ``angle`` (rad, the carrying angle and the flexion axis's tilt), ``pronation`` (rad, the
+    pronation axis's tilts): those priors instead of the configuration's (:func:`calibrate_static`,
+    :func:`fit_poses`)."""
+    return calibration.Prior(
         1e-3 * config.marker_sd_mm,
-        1e-3 * config.length_sd_mm,
-        np.deg2rad(config.angle_sd_deg),
+        1e-3 * config.length_sd_mm if length is None else length,
+        np.deg2rad(config.angle_sd_deg) if angle is None else angle,
         sd,
-        np.deg2rad(config.pronation_sd_deg),
+        np.deg2rad(config.pronation_sd_deg) if pronation is None else pronation,
         held_dofs(model, np.deg2rad(config.elbow_varus_sd_deg)),
     )
+
+
+def _calibrated(guess: Model, X, weights, q_init, prior, config: Config, names, where: str, what: str = ""):
+    """:func:`jaxthrow.calibration.calibrate` of the frames ``X (K, nm, 3)`` from ``q_init (K, nq)``, its program
+    kept (:func:`_kept`: one per shape, shared by every caller); ``ValueError`` naming ``where`` (and ``what``
+    was fitted) if it does not converge."""
     n = config.calibration_iterations
 
     def fit(*args):  # the calibration's leaves, its program kept (_kept); no run-time checks
         return tuple(jax.tree.leaves(calibration.calibrate(*args, n))), _guards.Flags((), (), ())
 
-    leaves, _ = _kept("calibrate", fit, (guess, X[idx], weights, q_init[idx], prior), n)
+    leaves, _ = _kept("calibrate", fit, (guess, X, weights, q_init, prior), n)
     template = calibration.Calibration(guess, *[0.0] * (len(calibration.Calibration._fields) - 1))
     cal = jax.tree.unflatten(jax.tree.structure(template), [np.asarray(x) for x in leaves])
     if not cal.converged:
         worst = int(np.argmax(cal.rms_mm * (weights > 0)))
         raise ValueError(
-            f"{where}: the subject calibration did not converge in {int(cal.iterations)} steps (worst marker "
-            f"{names[worst]}: {cal.rms_mm[worst]:.1f} mm RMS); check the mapping's [lab] segments, or raise "
+            f"{where}: the {what or 'subject calibration'} did not converge in {int(cal.iterations)} steps (worst "
+            f"marker {names[worst]}: {cal.rms_mm[worst]:.1f} mm RMS); check the mapping's [lab] segments, or raise "
             "calibration.iterations"
         )
+    return cal
+
+
+def _rebuilt(model: Model, cal, lab, names, config: Config, body_mass: float) -> Model:
+    """The subject's model at the calibrated lengths (its segment parameters scaled to them), with the calibrated
+    elbow axes and offsets of ``cal``; ``model``: the one the calibration started from (its hand)."""
     # The segment parameters scale with the calibrated lengths; with_parameters then sets exactly the
     # calibration's kinematics (the same lengths, and the elbow's axes, which hirashima2008 does not take).
     i = model.marker_index
@@ -411,9 +476,129 @@ def calibrate_subject(
     ).with_markers(lab_points)
     theta = np.array(calibration.parameters(fresh))
     theta[: calibration.N_SUBJECT] = np.asarray(calibration.parameters(cal.model))[: calibration.N_SUBJECT]
-    fitted = calibration.with_parameters(fresh, jnp.asarray(theta))
-    q0 = np.asarray(_resample(t[idx], cal.q, t, where)[0])
-    return fitted, q0, cal
+    return calibration.with_parameters(fresh, jnp.asarray(theta))
+
+
+# How closely a fit holds what it must not move (m or rad): in a static trial's calibration the shoulder centre
+# and the lengths (one pose does not identify them), in the pose-only fit of a dynamic trial the whole subject.
+HELD_SD = 1e-6
+# The largest range (mm) of a virtual marker over a static trial's frames: quiet standing sways the trunk by
+# 10-20 mm and an arm held abducted drifts by about as much again; a throw, a wind-up or a step moves the markers by
+# hundreds of mm (docs/architecture.md, *A static trial*).
+STATIC_RANGE_MM = 50.0
+
+
+def calibrate_static(static: Trial, lab, handedness: str, config: Config, body_mass: float):
+    """The subject calibrated from a static trial: ``(model, calibration)``, as :func:`calibrate_subject` but for
+    the frames of ``static`` (a :class:`jaxthrow.io.Trial` of the same subject, the same mapping
+    ``config.mapping``; ``lab``: the lab markers' :class:`jaxthrow.mapping.LabMarker` s, in the dynamic trial's
+    order; ``handedness``: its throwing hand).
+
+    The trial's markers are mapped, their short gaps filled (``gaps.max_fill_s``) and filtered as a dynamic
+    trial's; the frames where every marker the mapping reads is present are kept (its marker-complete part), and
+    ``calibration.frames`` of them, evenly spaced, are calibrated, so the calibration's program is the dynamic
+    path's. What one pose identifies: each lab marker's place in its segment (its offset, under the
+    configuration's prior) given the segments' frames, and the poses. What it does not: where a joint turns. The
+    shoulder centre as the humerus's centre of rotation and the arm's lengths between such centres need motion;
+    at one pose each is matched by a turn of the next joint and the markers' offsets. They are held (to
+    ``HELD_SD``) at the virtual markers' medians over the frames (the mapping's rules, measured directly). The
+    elbow's carrying angle, flexion axis and pronation axis are fitted under the configuration's priors, as in
+    the dynamic calibration, but one pose does not identify them either: the carrying angle is the same rotation
+    at the elbow as ``elbow_VV``, so it settles where ``elbow_VV``'s prior in every frame and its own balance
+    (between 0 and the forearm's actual tilt); no flexion or pronation is seen to find their functional axes,
+    which stay near their priors' centres (a hinge normal to the humerus, the pronation axis along the forearm).
+    Held tightly instead, the pronation axis would come out exactly along the forearm, a model whose exact
+    entries differ from a dynamic calibration's, and the compiled stages 6-8 would be compiled again for it.
+    Cached per (trial, lab markers, configuration, hand, mass): a batch calibrates its one static trial once.
+
+    ``ValueError`` naming the static file (and the marker, frames) for: a marker the mapping needs missing; gaps
+    longer than ``gaps.max_fill_s`` inside the trial; fewer marker-complete frames than ``calibration.frames``
+    (or than the filter needs); a virtual marker whose range over the frames exceeds ``STATIC_RANGE_MM``; a
+    calibration that does not converge."""
+    return _calibrate_static(static, tuple(lab), handedness, config, body_mass)
+
+
+@functools.lru_cache(maxsize=4)
+def _calibrate_static(static: Trial, lab: tuple, handedness: str, config: Config, body_mass: float):
+    where = str(static.path)
+    mp = load_mapping(config.mapping)
+    trial = _static_frames(static, mp, handedness, config)
+    vm = map_markers(trial, handedness, mapping=mp, toward_target=False)
+    names = HIRASHIMA_MARKERS + tuple(lab_name(m.name) for m in lab)
+    X = np.stack([vm.markers[n] for n in HIRASHIMA_MARKERS] + [vm.lab[n] for n in names[7:]], axis=1)
+    fs = float(trial.rate)
+    grid, cutoff = _filter_settings(where, trial.n_frames, fs, config)
+    Xf = np.asarray(_filter(X, cutoff, fs, grid, config.order, where)[0])
+    reach = 1e3 * np.linalg.norm(np.ptp(Xf[:, :7], axis=0), axis=-1)
+    if reach.max() > STATIC_RANGE_MM:
+        k = int(np.argmax(reach))
+        raise ValueError(
+            f"{where}: not a static trial: the virtual marker {HIRASHIMA_MARKERS[k]} moves over {reach[k]:.0f} mm "
+            f"(its range over the {trial.n_frames} frames used), more than {STATIC_RANGE_MM:.0f} mm; give a trial "
+            "of the subject standing still in one pose"
+        )
+    virtual = dict(zip(HIRASHIMA_MARKERS, np.moveaxis(Xf[:, :7], 1, 0)))
+    model = hirashima2008_from_markers(
+        virtual,
+        body_mass,
+        bsip=config.bsip,
+        sex=config.sex,
+        ball_mass=config.ball_mass_kg,
+        elbow_varus=config.elbow_varus_sd_deg > 0,
+    )
+    idx = _calibration_frames(len(Xf), config)
+    q_init = initial_poses(model, {n: x[idx] for n, x in virtual.items()})
+    guess, sd, weights, names = _calibration_guess(model, Xf[idx], q_init, lab, config)
+    prior = _prior(model, config, sd, length=HELD_SD)
+    cal = _calibrated(guess, Xf[idx], weights, q_init, prior, config, names, where, "static calibration")
+    return _rebuilt(model, cal, lab, names, config, body_mass), cal
+
+
+def _static_frames(static: Trial, mp: MarkerMapping, handedness: str, config: Config) -> Trial:
+    """The marker-complete part of a static trial: its short gaps filled, cut to the frames where every marker
+    the mapping reads is present; ``ValueError`` naming the file for a missing marker, a longer gap inside, or
+    too few frames."""
+    where = str(static.path)
+    need = gaps.source_markers(mp, handedness)
+    missing = [n for n in need if n not in static.labels]
+    if missing:
+        raise ValueError(
+            f"{where}: the static trial has no marker {missing[0]!r}, which the mapping {mp.path} needs"
+            + (f" (nor {', '.join(map(repr, missing[1:]))})" if missing[1:] else "")
+        )
+    max_frames = int(np.floor(config.max_fill_s * static.rate + 1e-6))
+    trial, _, left = gaps.fill_gaps(static, need, max_frames)
+    inside = [g for g in left if g.first > 0 and g.last < trial.n_frames - 1]
+    if inside:
+        raise ValueError(
+            f"{where}: static trial gap{'s' if len(inside) > 1 else ''} longer than gaps.max_fill_s "
+            f"({max_frames} frames): {gaps.describe(inside[:5], trial.rate)}{' ...' if len(inside) > 5 else ''}; "
+            "fill them, or raise gaps.max_fill_s"
+        )
+    first = max([g.last + 1 for g in left if g.first == 0], default=0)
+    end = min([g.first for g in left if g.last == trial.n_frames - 1], default=trial.n_frames)
+    n = max(0, end - first)
+    least = max(config.calibration_frames, 3 * (config.order + 1) + 1, 4)
+    if n < least:
+        raise ValueError(
+            f"{where}: the static trial has {n} frames with every marker the mapping needs ({n / trial.rate:.3f} s "
+            f"at {trial.rate:g} Hz); it needs at least {least} (calibration.frames = {config.calibration_frames})"
+        )
+    return dataclasses.replace(trial, markers=trial.markers[first:end])
+
+
+def fit_poses(model: Model, X, q_init, lab, t, config: Config, where: str = "calibration") -> np.ndarray:
+    """The IK's start poses ``q0 (T, nq)`` of a trial on the grid ``t (T,)`` for a subject calibrated before
+    (:func:`calibrate_static`): the poses of ``calibration.frames`` frames of ``X (T, 7 + nl, 3)`` fitted from
+    ``q_init (T, nq)`` with every subject parameter of ``model`` held (to ``HELD_SD``), by the calibration's own
+    program (:func:`_calibrated`: the same shapes as :func:`calibrate_subject`'s, so nothing is compiled anew),
+    then splined onto the grid. ``ValueError`` naming ``where`` if the fit does not converge."""
+    names = tuple(model.marker_names)
+    weights = np.array([0.0] * 7 + [m.weight for m in lab])
+    idx = _calibration_frames(len(t), config)
+    prior = _prior(model, config, np.full((len(names), 3), HELD_SD), HELD_SD, HELD_SD, HELD_SD)
+    cal = _calibrated(model, X[idx], weights, q_init[idx], prior, config, names, where, "pose fit")
+    return np.asarray(_resample(t[idx], cal.q, t, where)[0])
 
 
 class Analysis(NamedTuple):
@@ -728,13 +913,16 @@ def prepare_many(
     trials: Sequence[Trial],
     config: Config = Config(),
     progress: Callable[[str, int, int], None] | None = None,
+    *,
+    static: Trial | None = None,
 ) -> tuple[list[Prepared], dict[str, str]]:
     """Stages 1-5 and the plausibility checks of each trial: ``(prepared, failures)``, the trials that passed and
-    ``{file: why}`` of those that did not (a ``ValueError``: a missing marker, a trial too short, ...)."""
+    ``{file: why}`` of those that did not (a ``ValueError``: a missing marker, a trial too short, ...).
+    ``static``: one static trial of the subject of every trial (:func:`prepare`), calibrated once."""
     prepared, failures = [], {}
     for i, trial in enumerate(trials):
         try:
-            prepared.append(checks.check_prepared(prepare(trial, config), config))
+            prepared.append(checks.check_prepared(prepare(trial, config, static=static), config))
         except ValueError as e:
             failures[str(trial.path)] = " ".join(str(e).split())
         if progress is not None:
@@ -763,6 +951,7 @@ def analyze_many(
     progress: Callable[[str, int, int], None] | None = None,
     *,
     client=None,
+    static: Trial | None = None,
     **run,
 ) -> Results:
     """Analyse many trials (see :func:`analyze`): stages 1-5 per trial, 6-8 vmapped ``chunk`` trials at a time.
@@ -770,13 +959,14 @@ def analyze_many(
     A trial that fails stages 1-5 (``ValueError``: a missing marker, a trial too short, ...) goes into
     ``Results.failures`` and the others go on. ``progress(stage, done, total)`` is called as work completes.
     ``run``: :func:`run_prepared`'s keywords (``pad``). ``client``: a ``dask.distributed.Client``; each chunk is
-    then a task on its workers (:func:`jaxthrow.cluster.analyze_many`; the same results).
+    then a task on its workers (:func:`jaxthrow.cluster.analyze_many`; the same results). ``static``: a static
+    trial of the subject of every trial, which calibrates it (:func:`prepare`).
     """
     if client is not None:
         from . import cluster
 
-        return cluster.analyze_many(trials, config, client, chunk, progress)
-    prepared, failures = prepare_many(trials, config, progress)
+        return cluster.analyze_many(trials, config, client, chunk, progress, static=static)
+    prepared, failures = prepare_many(trials, config, progress, static=static)
     done = [0]
 
     def step(n):
@@ -788,12 +978,13 @@ def analyze_many(
     return Results(trial_datasets(prepared, analyses, config), config, failures)
 
 
-def analyze(trial: Trial, config: Config = Config()) -> Results:
+def analyze(trial: Trial, config: Config = Config(), *, static: Trial | None = None) -> Results:
     """The whole pipeline on one trial (module docstring): :class:`jaxthrow.results.Results` with one dataset.
 
+    ``static``: a static trial of the same subject, from which the subject is calibrated (:func:`prepare`).
     ``ValueError`` naming the file for a user-facing problem (missing marker, gaps, unknown body mass, a trial
-    that does not cover the analysis window around release, ...)."""
-    r = analyze_many([trial], config, chunk=1)
+    that does not cover the analysis window around release, a static trial that cannot serve, ...)."""
+    r = analyze_many([trial], config, chunk=1, static=static)
     if r.failures:
         raise ValueError(next(iter(r.failures.values())))
     return r

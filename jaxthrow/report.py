@@ -238,8 +238,13 @@ def trial_section(ds: xr.Dataset, figures: list[Path], folder: Path) -> list[str
 def _subject(ds: xr.Dataset) -> str:
     """One line on the subject's model: calibrated (lab markers) or from the virtual markers."""
     s, fa, pa = ds.shoulder_position.values, ds.flexion_axis.values, ds.pronation_axis.values
+    static = ds.attrs.get("static_file", "")
     how = (
-        f"calibrated in {ds.attrs['calibration_iterations']} steps"
+        f"calibrated from static trial {static} in {ds.attrs['calibration_iterations']} steps; the offsets and the "
+        "elbow's axes fitted under their priors, the shoulder centre and the lengths the virtual markers': one "
+        "pose shows no joint turning"
+        if static and ds.attrs.get("ik_markers") == "lab"
+        else f"calibrated in {ds.attrs['calibration_iterations']} steps"
         if ds.attrs.get("ik_markers") == "lab"
         else "from the virtual markers"
     )

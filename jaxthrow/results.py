@@ -19,8 +19,9 @@ names: 13, or 14 with the lab-marker fit's ``elbow_VV``), ``source`` (the DOF na
 for ``elbow_VV`` its prescribed motion; ``V``: velocity-dependent; ``g``: gravity), ``component``
 (:data:`jaxthrow.VELOCITY_COMPONENT_NAMES`), ``marker``, ``joint`` (shoulder, elbow, wrist), ``axis``
 (x, y, z of the joint's proximal segment). Per trial, its attributes (``source_file``, ``handedness``,
-``body_mass_kg``, ``release_time_s``, ``filter``, ``ik_markers``, ``calibration_iterations``, ``read_as``: what
-the readers and the mapping did, :func:`read_as`) are stored in ``results.nc`` as ``trial``-indexed variables.
+``body_mass_kg``, ``release_time_s``, ``filter``, ``ik_markers``, ``calibration_iterations``, ``static_file``:
+the static trial that calibrated the subject, ``read_as``: what the readers and the mapping did, :func:`read_as`)
+are stored in ``results.nc`` as ``trial``-indexed variables.
 """
 
 from __future__ import annotations
@@ -187,6 +188,7 @@ _TRIAL_VARS = {  # per-trial attribute stored as a variable: (units, long name)
     "ik_markers": ("1", "the markers the IK fitted (lab or virtual)"),
     "ik_method": ("1", "the IK: frames (each frame apart) or trajectory (all frames, a smoothness prior)"),
     "calibration_iterations": ("1", "subject calibration steps (-1: no calibration)"),
+    "static_file": ("1", "the static trial the subject was calibrated from (empty: the trial's own frames)"),
     "read_as": ("1", "what the readers and the mapping did, one line each"),
     "filled_gaps": (
         "1",
@@ -292,6 +294,7 @@ def trial_dataset(prepared, analysis, config: Config, name: str) -> xr.Dataset:
         "ik_markers": "lab" if cal is not None else "virtual",
         "ik_method": config.ik_method,
         "calibration_iterations": -1 if cal is None else int(cal.iterations),
+        "static_file": getattr(prepared, "static_file", ""),
         "read_as": "\n".join(_read_as(prepared, config, name)),
         "filled_gaps": describe_gaps(getattr(prepared, "filled_gaps", ()), prepared.trial.rate),
     }
@@ -426,7 +429,8 @@ def _atomic(path: Path, write):
 
 
 _TRIAL_ATTRS = tuple(k for k in _TRIAL_VARS if k != "segment_mass_kg")  # the scalar ones
-_OPTIONAL_ATTRS = {"read_as": "", "filled_gaps": "", "ik_method": "frames"}  # absent from older folders
+# absent from older folders
+_OPTIONAL_ATTRS = {"read_as": "", "filled_gaps": "", "ik_method": "frames", "static_file": ""}
 
 
 def _attrs_as_vars(ds: xr.Dataset) -> xr.Dataset:
