@@ -89,9 +89,12 @@ def run_step(
     read: Callable,
     chunk: int,
     progress: Callable[[str, int, int], None] | None = None,
+    *,
+    static=None,
 ) -> tuple[list[str], dict[str, str]]:
     """One step of a batch: read the trial files ``paths`` (``read(path)``; a ``ValueError`` is that trial's
-    failure), analyse them (one compiled call of ``chunk`` trials, padded) and save each trial's folder.
+    failure), analyse them (one compiled call of ``chunk`` trials, padded; ``static``: the subject's static
+    trial, :func:`jaxthrow.pipeline.prepare`) and save each trial's folder.
     Returns the files done and ``{file: why}`` of those that failed (their stale folders removed: a ``--force``
     rerun's). Run in the batch's process, or by a cluster's worker (:mod:`jaxthrow.cluster`)."""
     from .pipeline import analyze_many
@@ -107,7 +110,7 @@ def run_step(
         if progress is not None:
             progress(stage, len(paths) - len(trials) + n, len(paths))
 
-    r = analyze_many(trials, config, chunk, progress=stepped, pad=True)
+    r = analyze_many(trials, config, chunk, progress=stepped, pad=True, static=static)
     failures.update(r.failures)
     for f in failures:
         shutil.rmtree(trial_folder(out, f), ignore_errors=True)
@@ -127,6 +130,7 @@ def run(
     progress: Callable[[str, int, int], None] | None = None,
     log: Callable[[str], None] = print,
     client=None,
+    static=None,
 ) -> tuple[Results, int]:
     """Analyse the trial ``files`` into ``out`` (module docstring); ``read(path)`` reads one (a
     ``ValueError`` is that trial's failure). Returns the combined :class:`Results` of every trial done (its
@@ -136,7 +140,8 @@ def run(
     A step is one chunk (:func:`run_step`), in this process, one after another; with ``client`` (a
     ``dask.distributed.Client``), each chunk is a task on its workers, which write the trials' folders into
     ``out`` themselves (a folder they share; ``read`` must be picklable), and ``summary.csv`` is written at the
-    end (:func:`jaxthrow.cluster.run_batch`)."""
+    end (:func:`jaxthrow.cluster.run_batch`). ``static``: one static trial (a :class:`jaxthrow.io.Trial`) of
+    the subject of every trial, which calibrates it (:func:`jaxthrow.pipeline.prepare`)."""
     out = Path(out)
     saved = out / TRIALS / "config.toml"  # the batch's own (save() rewrites the mapping's path in out/'s)
     if saved.is_file() and not force and _saved_config(saved) != config:
@@ -156,7 +161,9 @@ def run(
     if client is not None:
         from .cluster import run_batch
 
-        failures = run_batch(client, todo, out, config, read, chunk, progress=progress, log=log)
+        failures = run_batch(
+            client, todo, out, config, read, chunk, progress=progress, log=log, static=static
+        )
     else:
         failures = {}
         for i in range(0, len(todo), chunk):
@@ -165,7 +172,9 @@ def run(
                 if progress is not None:
                     progress(stage, i + n, len(todo))
 
-            _, failed = run_step(todo[i : i + chunk], out, config, read, chunk, progress=overall)
+            _, failed = run_step(
+                todo[i : i + chunk], out, config, read, chunk, progress=overall, static=static
+            )
             for f, why in failed.items():
                 failures[f] = why
                 log(f"FAILED {Path(f).name}: {why}")

@@ -2,11 +2,13 @@
 
 - ``jaxthrow demo [--out DIR]``: the whole pipeline on the embedded synthetic pitch (``out/demo``).
 - ``jaxthrow analyze FILE [--mapping M.toml] [--config C.toml] [--out DIR] [--body-mass KG] [--hand H]
-  [--units U]``: one C3D / TRC / CSV trial (``out/<file stem>``); a trial that fails a plausibility check
-  (:mod:`jaxthrow.checks`) is an error (exit 2).
+  [--units U] [--static STATIC]``: one C3D / TRC / CSV trial (``out/<file stem>``); a trial that fails a
+  plausibility check (:mod:`jaxthrow.checks`) is an error (exit 2). ``--static``: a static trial of the same
+  subject (any format the readers take), from which the subject is calibrated (:func:`jaxthrow.pipeline.prepare`).
 - ``jaxthrow batch DIR --out DIR [...]``: every trial file in a folder, with a progress bar; a trial that fails
   is reported in one line and the others go on; exit 1 listing the failures. ``--workers N`` runs it on a
-  local Dask cluster, ``--scheduler ADDRESS`` on a running one (:mod:`jaxthrow.cluster`).
+  local Dask cluster, ``--scheduler ADDRESS`` on a running one (:mod:`jaxthrow.cluster`); ``--static STATIC``:
+  one static trial for the whole folder (one subject), left out of the trials if it is in the folder.
 - ``jaxthrow report DIR``: redraw the figures and report of a saved results folder (its title kept).
 - ``jaxthrow --version``; ``jaxthrow`` alone prints the usage.
 """
@@ -55,6 +57,12 @@ def _common(p: argparse.ArgumentParser):
         "--cache-dir",
         metavar="DIR",
         help="JAX's compilation cache (default: $JAXTHROW_CACHE_DIR, else ~/.cache/jaxthrow/jax); off: none",
+    )
+    p.add_argument(
+        "--static",
+        metavar="STATIC",
+        help="a static trial of the same subject (.c3d, .trc or .csv): the subject's lengths and lab-marker offsets "
+        "are calibrated from it and held for the throws (needs lab markers; default: from each throw's own frames)",
     )
     p.add_argument(
         "--units",
@@ -199,6 +207,16 @@ class _Progress:
         )
 
 
+def _static(args, config):
+    """The ``--static`` trial, read (``None`` without one); a missing or unreadable file is a one-line error."""
+    if not args.static:
+        return None
+    try:
+        return read_trial(args.static, trial_units(config))
+    except (UsageError, ValueError, OSError) as e:
+        raise UsageError(f"--static {' '.join(str(e).split())}") from None
+
+
 def _analyze(args) -> int:
     from . import report
     from .pipeline import analyze
@@ -206,9 +224,10 @@ def _analyze(args) -> int:
 
     config = _config(args)
     trial = read_trial(args.file, trial_units(config))
+    static = _static(args, config)
     out = Path(args.out or Path("out") / Path(args.file).stem)
-    print(f"analysing {args.file} ...", flush=True)
-    results = analyze(trial, config)
+    print(f"analysing {args.file}{f' (static trial {args.static})' if static else ''} ...", flush=True)
+    results = analyze(trial, config, static=static)
     paths = report.write(
         results, out, figures=not args.no_figures, title=f"jaxthrow analysis of {Path(args.file).name}"
     )
@@ -257,7 +276,10 @@ def _batch(args) -> int:
     folder = Path(args.folder)
     if not folder.is_dir():
         raise UsageError(f"{folder}: no such folder")
+    static = _static(args, config)
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in TRIAL_SUFFIXES)
+    if static is not None:  # the static trial is not a throw
+        files = [p for p in files if p.resolve() != Path(args.static).resolve()]
     if not files:
         raise UsageError(f"{folder}: no {', '.join(TRIAL_SUFFIXES)} files")
     units = trial_units(config)
@@ -291,6 +313,7 @@ def _batch(args) -> int:
             progress=progress,
             log=log,
             client=client,
+            static=static,
         )
     if not ended[0]:
         print(file=sys.stderr)

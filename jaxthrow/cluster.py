@@ -115,9 +115,9 @@ class Task(NamedTuple):
     seconds: float
 
 
-def batch_task(paths: Sequence[str], out: str, config, read: Callable, chunk: int) -> Task:
-    """On a worker: one chunk of a batch (:func:`jaxthrow.batch.run_step`), the files that are missing on this
-    machine failed, naming the worker and the path."""
+def batch_task(paths: Sequence[str], out: str, config, read: Callable, chunk: int, static=None) -> Task:
+    """On a worker: one chunk of a batch (:func:`jaxthrow.batch.run_step`; ``static``: the subject's static
+    trial), the files that are missing on this machine failed, naming the worker and the path."""
     from .batch import run_step
 
     t = time.perf_counter()
@@ -128,17 +128,18 @@ def batch_task(paths: Sequence[str], out: str, config, read: Callable, chunk: in
             if not Path(p).is_file()
         }
         done, failures = run_step(
-            [Path(p) for p in paths if str(p) not in missing], Path(out), config, read, chunk
+            [Path(p) for p in paths if str(p) not in missing], Path(out), config, read, chunk, static=static
         )
     return Task(done, {**missing, **failures}, worker_name(), os.getpid(), time.perf_counter() - t)
 
 
-def analyze_task(trials: Sequence, config, chunk: int):
-    """On a worker: stages 1-8 of one chunk of trials, ``(prepared, analyses, failures)``."""
+def analyze_task(trials: Sequence, config, chunk: int, static=None):
+    """On a worker: stages 1-8 of one chunk of trials, ``(prepared, analyses, failures)`` (``static``: the
+    subject's static trial, :func:`jaxthrow.pipeline.prepare`)."""
     from .pipeline import prepare_many, run_prepared
 
     with _ONE:
-        prepared, failures = prepare_many(trials, config)
+        prepared, failures = prepare_many(trials, config, static=static)
         analyses = run_prepared(prepared, config, chunk, pad=True) if prepared else []
     return prepared, analyses, failures
 
@@ -190,6 +191,7 @@ def run_batch(
     chunk: int,
     progress: Callable[[str, int, int], None] | None = None,
     log: Callable[[str], None] = print,
+    static=None,
 ) -> dict[str, str]:
     """The trial files ``todo`` of a batch into ``out`` on ``client``'s workers, ``chunk`` a task
     (:func:`batch_task`); ``progress("analyze", done, total)`` as tasks complete, ``log`` one line per failed
@@ -207,12 +209,18 @@ def run_batch(
         if progress is not None:
             progress("analyze", n[0], len(todo))
 
-    _tasks(client, batch_task, parts, (str(out), config, read, chunk), done)
+    _tasks(client, batch_task, parts, (str(out), config, read, chunk, static), done)
     return {str(p): failures[str(p)] for p in todo if str(p) in failures}
 
 
 def analyze_many(
-    trials: Sequence, config, client, chunk: int = 8, progress: Callable[[str, int, int], None] | None = None
+    trials: Sequence,
+    config,
+    client,
+    chunk: int = 8,
+    progress: Callable[[str, int, int], None] | None = None,
+    *,
+    static=None,
 ):
     """:func:`jaxthrow.pipeline.analyze_many` with each chunk of ``chunk`` trials a task on ``client``'s workers
     (:func:`analyze_task`); the trials are sent to the workers, the results come back (nothing is written).
@@ -233,7 +241,7 @@ def analyze_many(
             progress("analyze", n[0], len(trials))
 
     scattered = [client.scatter(p, hash=False) for p in parts]  # each trial once, not in the task graph
-    _tasks(client, analyze_task, scattered, (config, chunk), done)
+    _tasks(client, analyze_task, scattered, (config, chunk, static), done)
     prepared, analyses, failed = [], [], {}
     for k in range(len(parts)):
         p, a, f = results[k]
