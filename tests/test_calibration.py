@@ -3,6 +3,8 @@
 realistic places (:data:`jaxthrow.synthetic.LAB_MARKERS`), mapped by the bundled Driveline rules."""
 
 import dataclasses
+import re
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -24,14 +26,14 @@ def truth():
     return model, synthetic.synthetic_pitch(model=model)
 
 
-def _run(truth, **kw):
+def _run(truth, static=None, **kw):
     model, pitch = truth
     keys = ("cutoff_hz", "ik_method", "mapping")
     cfg = CFG.replace(**{k: v for k, v in kw.items() if k in keys})
     trial = synthetic.sample_markers(
         pitch, rate=360.0, seed=5, **{k: v for k, v in kw.items() if k not in keys}
     )
-    return trial, jt.analyze(trial, cfg)
+    return trial, jt.analyze(trial, cfg, static=static)
 
 
 @pytest.fixture(scope="module")
@@ -274,3 +276,161 @@ def test_missing_lab_marker_is_a_per_trial_failure(truth):
         pipeline.prepare(short, CFG)
     with pytest.raises(ValueError, match=r"ik.markers = 'lab', but the mapping .* has no \[lab\] section"):
         pipeline.prepare(trial, CFG.replace(mapping="virtual", ik_markers="lab"))
+
+
+# --- the subject calibrated from a static trial (pipeline.calibrate_static) ---
+
+STATIC = "static_01.c3d"
+
+
+@pytest.fixture(scope="module")
+def static(truth):
+    """A static trial of the truth's thrower (arm abducted, elbow flexed 90 deg), 1 mm noise, as long as the
+    throw's trial (181 frames at 360 Hz, so the filter's program is the throw's)."""
+    return synthetic.static_trial(truth[0], duration_s=0.5, rate=360.0, noise_mm=1.0, seed=1, path=STATIC)
+
+
+@pytest.fixture(scope="module")
+def from_static(truth, known_hand, static):
+    """``noisy``'s throw with the subject calibrated from ``static`` and held (the IK's start: a pose-only fit)."""
+    return _run(truth, static, noise_mm=1.0, skin_mm=2.0, cutoff_hz=40.0, mapping=known_hand)
+
+
+def test_static_trial_calibrates_the_lengths_and_offsets(truth, static, from_static):
+    """1 mm noise: the arm's lengths within 2 mm of the truth (measured +1.0 and +0.3 mm), the trunk's and the
+    forearm's offsets within 3 mm (0.2 and 0.2-0.5 mm). What one pose does not identify is held: the shoulder
+    centre and the lengths at the virtual markers' values (computed here from the static markers by Driveline's
+    rules). The shoulder rule's centre sits 2.8 cm from the truth's, so the upper arm's offsets, relative to it,
+    are off by up to 15 mm (RUPA; the epicondyles 2-5 mm). The elbow's axes stay near their priors: the carrying
+    angle, the same rotation at one pose as elbow_VV, settles between its prior (0) and the truth (12 deg), the
+    pronation axis within 1 deg of the forearm's axis (the truth's: 3 deg)."""
+    _, res = from_static
+    ds = res[0]
+    assert ds.attrs["static_file"] == STATIC and ds.attrs["ik_markers"] == "lab"
+    assert ds.ik_converged.values.all()
+    assert abs(float(ds.upper_arm_length) - 0.30) < 2e-3 and abs(float(ds.forearm_length) - 0.27) < 2e-3
+    off, _ = _offset_errors_mm(truth, ds)
+    trunk = [n for n, (b, _) in synthetic.LAB_MARKERS.items() if b == "trunk_LR"]
+    assert max(off[n] for n in trunk + ["RFRM", "RWRA", "RWRB", "RFIN"]) < 3.0, off
+    assert max(off[n] for n in ("RUPA", "RELB", "RMELB")) < 20.0, off
+    # held at the virtual markers' medians: Driveline's rules on the static trial's markers
+    x = {n: static.marker(n) for n in static.labels}
+    t_low, t_up = 0.5 * (x["STRN"] + x["T10"]), 0.5 * (x["CLAV"] + x["C7"])
+    axis = (t_up - t_low) / np.linalg.norm(t_up - t_low, axis=1)[:, None]
+    sho = x["RSHO"] - 0.17 * np.linalg.norm(x["RSHO"] - x["LSHO"], axis=1)[:, None] * axis
+    elb, wc = 0.5 * (x["RELB"] + x["RMELB"]), 0.5 * (x["RWRA"] + x["RWRB"])
+    med = lambda v: float(np.median(np.linalg.norm(v, axis=1)))
+    assert abs(float(ds.upper_arm_length) - med(sho - elb)) < 3e-4
+    assert abs(float(ds.forearm_length) - med(elb - wc)) < 3e-4
+    assert abs(float(np.linalg.norm(ds.shoulder_position)) - med(sho - t_low)) < 3e-4
+    tilt = np.degrees(np.arccos(float(ds.pronation_axis.values[1])))
+    assert 0.0 < tilt < 1.0, tilt  # near its prior's centre, the forearm's axis (the truth's: 3 deg)
+    assert 0.0 < np.degrees(float(ds.carrying_angle)) < 12.0
+
+
+def test_static_trial_with_the_true_joint_centres(truth, known_hand, static, tmp_path):
+    """Where the mapping's rules put the joint centres right (here SHO = the truth's centre), a static trial
+    identifies every offset: all within 3 mm (measured: RUPA 2.8 mm, the others 0.1-0.3 mm), and the throw's IR
+    velocity within 5 % (measured +3.2 %; elbow extension -5.0 %, varus -8.7 %, IR moment -5.7 %, max ER
+    +5.8 deg: the elbow's axes are the priors', not the truth's)."""
+    text = Path(known_hand).read_text()
+    old = next(line for line in text.splitlines() if line.startswith("SHO = "))
+    mapping = tmp_path / "true_shoulder.toml"
+    mapping.write_text(text.replace(old, 'SHO = { rule = "marker", marker = "SHO" }'))
+    _, res = _run(truth, static, noise_mm=1.0, skin_mm=2.0, cutoff_hz=40.0, mapping=str(mapping))
+    off, _ = _offset_errors_mm(truth, res[0])
+    assert max(off.values()) < 3.0, off
+    e = _errors(truth, res)
+    assert abs(e["shoulder_ir_velocity_peak_deg_s"]) < 5.0, e
+
+
+def test_static_calibration_against_the_dynamic_one(truth, noisy, from_static):
+    """The same noisy throw, the subject calibrated from the static trial or from the throw's own frames
+    (``noisy``). Measured against the truth (static / dynamic): IR velocity +13.8 / +2.3 %, elbow extension
+    -4.9 / -4.0 %, varus moment -7.4 / -7.0 %, IR moment -2.6 / -4.6 %, max ER +7.4 / +2.7 deg. The moments and
+    the elbow agree; the humerus's rotation does not: the static model's shoulder centre is the mapping's rule,
+    2.8 cm from the truth's, which the throw's motion finds and one pose cannot
+    (test_static_trial_with_the_true_joint_centres: +3.2 % with the true centre)."""
+    s, d = _errors(truth, from_static[1]), _errors(truth, noisy[1])
+    for k in (
+        "elbow_extension_velocity_peak_deg_s",
+        "elbow_varus_moment_peak_Nm",
+        "shoulder_ir_moment_peak_Nm",
+    ):
+        assert abs(s[k]) < 10.0 and abs(s[k] - d[k]) < 5.0, (k, s, d)
+    assert abs(s["shoulder_ir_velocity_peak_deg_s"]) < 16.0 and abs(s["shoulder_er_max_deg"]) < 9.0, s
+    assert abs(d["shoulder_ir_velocity_peak_deg_s"]) < abs(s["shoulder_ir_velocity_peak_deg_s"]), (s, d)
+
+
+def _calibrate_static(static, mapping, **kw):
+    lab = list(load_mapping(mapping).lab_markers)
+    return pipeline.calibrate_static(static, lab, "right", CFG.replace(mapping=mapping, **kw), 88.0)
+
+
+def test_bad_static_trials(truth, known_hand, static):
+    """Each way a static trial cannot serve: a ValueError naming the file, and the marker or frames."""
+    model, pitch = truth
+    path = load_mapping(known_hand).path
+    keep = [k for k, n in enumerate(static.labels) if n != "RMELB"]
+    short = dataclasses.replace(
+        static, labels=tuple(static.labels[k] for k in keep), markers=static.markers[:, keep]
+    )
+    with pytest.raises(ValueError) as e:
+        _calibrate_static(short, known_hand)
+    assert str(e.value) == f"{STATIC}: the static trial has no marker 'RMELB', which the mapping {path} needs"
+
+    brief = synthetic.static_trial(model, duration_s=0.1, rate=360.0, path=STATIC)
+    with pytest.raises(ValueError) as e:
+        _calibrate_static(brief, known_hand)
+    assert str(e.value) == (
+        f"{STATIC}: the static trial has 37 frames with every marker the mapping needs (0.103 s at 360 Hz); it "
+        "needs at least 60 (calibration.frames = 60)"
+    )
+
+    X = np.array(static.markers)
+    X[50:71, static.labels.index("RELB")] = np.nan  # 21 frames; gaps.max_fill_s = 0.03 s fills 10
+    with pytest.raises(ValueError) as e:
+        _calibrate_static(dataclasses.replace(static, markers=X), known_hand)
+    assert str(e.value) == (
+        f"{STATIC}: static trial gap longer than gaps.max_fill_s (10 frames): RELB frames 50-70 (21, 58.3 ms); "
+        "fill them, or raise gaps.max_fill_s"
+    )
+
+    X = np.array(static.markers)
+    X[:, static.labels.index("RFIN")] += np.linspace(0.0, 0.08, len(X))[:, None] * [
+        1.0,
+        0.0,
+        0.0,
+    ]  # MP = RFIN
+    with pytest.raises(ValueError) as e:
+        _calibrate_static(dataclasses.replace(static, markers=X), known_hand)
+    m = re.fullmatch(
+        rf"{STATIC}: not a static trial: the virtual marker MP moves over (\d+) mm \(its range over the 181 frames "
+        r"used\), more than 50 mm; give a trial of the subject standing still in one pose",
+        str(e.value),
+    )
+    assert m and abs(int(m.group(1)) - 80) <= 2, str(e.value)
+
+    with pytest.raises(ValueError) as e:
+        pipeline.prepare(
+            synthetic.sample_markers(pitch, rate=360.0), CFG.replace(ik_markers="virtual"), static=static
+        )
+    assert str(e.value) == (
+        f"{STATIC}: a static trial has no use with ik.markers = 'virtual' and the mapping "
+        f"{load_mapping('driveline').path} (the IK fits the seven virtual markers, and the subject's model comes "
+        "from <synthetic>'s own); use a mapping with a [lab] section and ik.markers = 'lab' or 'auto', or leave "
+        "out the static trial"
+    )
+
+
+@pytest.mark.slow  # ~5 s: the calibration compiled for 2 steps (its step count is part of its program)
+def test_a_static_calibration_that_does_not_converge(truth, known_hand, static):
+    """Two Levenberg-Marquardt steps are not enough: the message names the static file."""
+    with pytest.raises(ValueError) as e:
+        _calibrate_static(static, known_hand, calibration_iterations=2)
+    assert str(e.value).startswith(
+        f"{STATIC}: the static calibration did not converge in 2 steps (worst marker "
+    )
+    assert str(e.value).endswith(
+        "mm RMS); check the mapping's [lab] segments, or raise calibration.iterations"
+    )

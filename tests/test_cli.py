@@ -6,11 +6,12 @@ import csv
 import io
 import shutil
 
+import numpy as np
 import pytest
 
 from jaxthrow.cli import main
 from jaxthrow.io import bundled_trials
-from jaxthrow.results import SUMMARY_COLUMNS
+from jaxthrow.results import SUMMARY_COLUMNS, load
 
 
 def _run(argv):
@@ -87,6 +88,11 @@ def test_analyze_and_batch_on_the_bundled_pitches(tmp_path):
         (["report", "/nonexistent"], "no results.nc"),
         (["analyze", bundled_trials()[0], "--body-mass", "0"], "expected a positive mass"),
         (["analyze", bundled_trials()[0], "--hand", "both"], "argument --hand: invalid choice"),
+        (
+            ["analyze", bundled_trials()[0], "--static", "/nonexistent.csv"],
+            "--static /nonexistent.csv: no such file",
+        ),
+        (["batch", ".", "--out", "x", "--static", "s.txt"], "--static s.txt: unknown file type '.txt'"),
         (["nonsense"], "invalid choice: 'nonsense'"),
         (["preview"], "invalid choice: 'preview'"),  # retired (issue 17): `analyze` runs the whole pipeline
     ],
@@ -102,6 +108,9 @@ def test_unreadable_or_unknown_trial_is_one_line(tmp_path):
     cut.write_bytes(bundled_trials()[0].read_bytes()[:1000])
     rc, out, err = _run(["analyze", cut])
     assert rc == 2 and out == "" and err.count("\n") == 1 and "cut.c3d: not a readable C3D file" in err, err
+    rc, out, err = _run(["analyze", bundled_trials()[0], "--static", cut])
+    assert rc == 2 and out == "" and err.count("\n") == 1, err
+    assert err.startswith(f"jaxthrow: error: --static {cut}: not a readable C3D file ("), err
     unknown = shutil.copy(bundled_trials()[0], tmp_path / "someone.c3d")  # not in the bundled metadata
     rc, out, err = _run(["analyze", unknown, "--out", tmp_path / "o"])
     assert rc == 2 and err.count("\n") == 1 and "someone.c3d: body mass unknown" in err, err
@@ -112,3 +121,37 @@ def test_bad_config_key_is_one_line(tmp_path):
     cfg.write_text("[filter]\ncutof_hz = 20\n")
     rc, out, err = _run(["analyze", bundled_trials()[0], "--config", cfg, "--out", tmp_path / "o"])
     assert rc == 2 and "unknown key filter.cutof_hz" in err and err.count("\n") == 1
+
+
+def test_analyze_and_batch_with_a_static_trial(tmp_path):
+    """``--static``: the subject calibrated from a static trial (here the first frame of a bundled pitch, held for
+    as many frames with 0.5 mm noise: the pitch's compiled programs serve), named in the report; in a batch, one
+    static trial for the folder, left out of the trials when it is in it."""
+    from jaxthrow.io import read_c3d
+    from jaxthrow.pipeline import prepare
+
+    path = bundled_trials()[1]  # analysed above (one trial a chunk)
+    trial = prepare(read_c3d(path)).trial  # as many frames as the pitch keeps: its filter's program serves
+    assert not np.isnan(trial.markers[0]).any()
+    rng = np.random.default_rng(0)
+    x = trial.markers[0] + rng.normal(0.0, 5e-4, trial.markers.shape)
+    folder = tmp_path / "in"
+    folder.mkdir()
+    static = folder / "static.csv"  # the Driveline mapping's units: m
+    head = ["time"] + [f"{m}_{a}" for m in trial.labels for a in "xyz"]
+    rows = np.column_stack([trial.time, x.reshape(trial.n_frames, -1)])
+    static.write_text(",".join(head) + "\n" + "\n".join(",".join(f"{v:.6f}" for v in r) for r in rows) + "\n")
+    rc, stdout, err = _run(["analyze", path, "--static", static, "--out", tmp_path / "a", "--no-figures"])
+    assert rc == 0, err
+    assert f"(static trial {static})" in stdout
+    report = (tmp_path / "a" / "report.md").read_text()
+    assert f"Subject model (calibrated from static trial {static} in " in report
+    assert load(tmp_path / "a")[0].attrs["static_file"] == str(static)
+    row = _summary(tmp_path / "a")[0]
+    assert 20 < float(row["release_hand_speed_m_s"]) < 40
+
+    shutil.copy(path, folder)
+    rc, stdout, err = _run(["batch", folder, "--static", static, "--out", tmp_path / "b", "--no-figures"])
+    assert rc == 0, err
+    assert "1 of 1 trials analysed" in stdout
+    assert load(tmp_path / "b")[0].attrs["static_file"] == str(static)
