@@ -9,8 +9,9 @@ temporary name and moved into place (``os.replace``), so an interrupted run leav
 at most the step in flight: ``chunk`` trials, prepared, then analysed vmapped at once (on a cluster,
 :mod:`jaxthrow.cluster`, the chunks in flight: one per worker).
 
-A rerun with another configuration is refused (``trials/config.toml`` reads differently), unless ``force``: then every
-trial is redone. Trials that failed are tried again.
+A rerun with another configuration is refused (``trials/config.toml`` reads differently), or with another static
+trial (``trials/static.txt``: its path, empty for none), unless ``force``: then every trial is redone. Trials that
+failed are tried again.
 """
 
 from __future__ import annotations
@@ -149,8 +150,19 @@ def run(
             f"{out}: holds results made with another configuration (its trials/config.toml); rerun with that "
             "configuration, give --force to redo every trial with this one, or choose another --out"
         )
+    # the static trial that calibrated the subject ("": each trial's own frames); not part of the configuration
+    note, want = out / TRIALS / "static.txt", "" if static is None else str(static.path)
+    made = note.read_text() if note.is_file() else ""
+    if made != want and not force and any((trial_folder(out, p) / "results.nc").is_file() for p in files):
+        how = f"from the static trial {made}" if made else "from each trial's own frames"
+        rerun = f"--static {made}" if made else "no --static"
+        raise ValueError(
+            f"{out}: holds results of subjects calibrated {how}; rerun with {rerun}, give --force to redo every "
+            "trial, or choose another --out"
+        )
     saved.parent.mkdir(parents=True, exist_ok=True)
     write_text(saved, config.to_toml())
+    write_text(note, want)
     done = [p for p in files if not force and (trial_folder(out, p) / "results.nc").is_file()]
     todo = [p for p in files if p not in set(done)]
     chunk = max(1, min(chunk, len(todo)))

@@ -155,3 +155,8 @@ def test_analyze_and_batch_with_a_static_trial(tmp_path):
     assert rc == 0, err
     assert "1 of 1 trials analysed" in stdout
     assert load(tmp_path / "b")[0].attrs["static_file"] == str(static)
+    rc, stdout, err = _run(["batch", folder, "--out", tmp_path / "b", "--no-figures"])  # without it: refused
+    assert rc == 2 and err == (
+        f"jaxthrow: error: {tmp_path / 'b'}: holds results of subjects calibrated from the static trial {static}; "
+        f"rerun with --static {static}, give --force to redo every trial, or choose another --out\n"
+    ), err
