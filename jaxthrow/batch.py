@@ -83,6 +83,38 @@ def _saved_config(path: Path) -> Config | None:
         return None
 
 
+def static_trials(
+    trials: Sequence, config: Config, read: Callable, static=None
+) -> tuple[list, dict[str, str]]:
+    """The static trial of each of ``trials``' subjects: ``static`` (``--static``, one for all) where given, else
+    the file its row of ``subject.metadata`` names (the ``metadata.static_file`` column; :mod:`jaxthrow.metadata`),
+    read once each by ``read(path)``, else ``None``. Returns them and ``{file: why}`` of the trials whose static
+    trial could not be read (a ``ValueError`` of ``read``)."""
+    from . import metadata
+
+    if static is not None or config.metadata is None:
+        return [static] * len(trials), {}
+    read_before: dict[str, object] = {}
+    out, failures = [], {}
+    for t in trials:
+        try:
+            path = metadata.for_trial(t, config).metadata.get("static_file") or None
+        except ValueError:  # no row: prepare says so
+            path = None
+        if path is not None and path not in read_before:
+            try:
+                read_before[path] = read(Path(path))
+            except ValueError as e:
+                read_before[path] = (
+                    f"its static trial ({config.metadata_static_file} in {config.metadata}): {e}"
+                )
+        got = read_before.get(path) if path is not None else None
+        if isinstance(got, str):
+            failures[str(t.path)] = " ".join(got.split())
+        out.append(got if not isinstance(got, str) else None)
+    return out, failures
+
+
 def run_step(
     paths: Sequence[Path],
     out: Path,
@@ -95,7 +127,8 @@ def run_step(
 ) -> tuple[list[str], dict[str, str]]:
     """One step of a batch: read the trial files ``paths`` (``read(path)``; a ``ValueError`` is that trial's
     failure), analyse them (one compiled call of ``chunk`` trials, padded; ``static``: the subject's static
-    trial, :func:`jaxthrow.pipeline.prepare`) and save each trial's folder.
+    trial, :func:`jaxthrow.pipeline.prepare`, else each trial's from the metadata table, :func:`static_trials`)
+    and save each trial's folder.
     Returns the files done and ``{file: why}`` of those that failed (their stale folders removed: a ``--force``
     rerun's). Run in the batch's process, or by a cluster's worker (:mod:`jaxthrow.cluster`)."""
     from .pipeline import analyze_many
@@ -111,7 +144,11 @@ def run_step(
         if progress is not None:
             progress(stage, len(paths) - len(trials) + n, len(paths))
 
-    r = analyze_many(trials, config, chunk, progress=stepped, pad=True, static=static)
+    statics, unread = static_trials(trials, config, read, static)
+    failures.update(unread)
+    kept = [k for k, t in enumerate(trials) if str(t.path) not in unread]
+    trials, statics = [trials[k] for k in kept], [statics[k] for k in kept]
+    r = analyze_many(trials, config, chunk, progress=stepped, pad=True, static=statics)
     failures.update(r.failures)
     for f in failures:
         shutil.rmtree(trial_folder(out, f), ignore_errors=True)

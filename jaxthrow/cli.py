@@ -8,7 +8,8 @@
 - ``jaxthrow batch DIR --out DIR [...]``: every trial file in a folder, with a progress bar; a trial that fails
   is reported in one line and the others go on; exit 1 listing the failures. ``--workers N`` runs it on a
   local Dask cluster, ``--scheduler ADDRESS`` on a running one (:mod:`jaxthrow.cluster`); ``--static STATIC``:
-  one static trial for the whole folder (one subject), left out of the trials if it is in the folder.
+  one static trial for the whole folder (one subject), left out of the trials if it is in the folder; without it,
+  each trial's from the metadata table's ``static_file`` column (:mod:`jaxthrow.metadata`), if it names one.
 - ``jaxthrow report DIR``: redraw the figures and report of a saved results folder (its title kept).
 - ``jaxthrow --version``; ``jaxthrow`` alone prints the usage.
 """
@@ -62,7 +63,8 @@ def _common(p: argparse.ArgumentParser):
         "--static",
         metavar="STATIC",
         help="a static trial of the same subject (.c3d, .trc or .csv): the subject's lengths and lab-marker offsets "
-        "are calibrated from it and held for the throws (needs lab markers; default: from each throw's own frames)",
+        "are calibrated from it and held for the throws (needs lab markers; default: the metadata table's static_file "
+        "column, else each throw's own frames)",
     )
     p.add_argument(
         "--units",
@@ -219,14 +221,21 @@ def _static(args, config):
 
 def _analyze(args) -> int:
     from . import report
+    from .batch import static_trials
     from .pipeline import analyze
     from .results import read_as
 
     config = _config(args)
-    trial = read_trial(args.file, trial_units(config))
+    units = trial_units(config)
+    trial = read_trial(args.file, units)
     static = _static(args, config)
+    if static is None:  # the metadata table's, if its row names one
+        (static,), unread = static_trials([trial], config, lambda p: read_trial(p, units))
+        if unread:
+            raise UsageError(next(iter(unread.values())))
+    static_name = static.path if static is not None else None
     out = Path(args.out or Path("out") / Path(args.file).stem)
-    print(f"analysing {args.file}{f' (static trial {args.static})' if static else ''} ...", flush=True)
+    print(f"analysing {args.file}{f' (static trial {static_name})' if static else ''} ...", flush=True)
     results = analyze(trial, config, static=static)
     paths = report.write(
         results, out, figures=not args.no_figures, title=f"jaxthrow analysis of {Path(args.file).name}"
@@ -278,8 +287,13 @@ def _batch(args) -> int:
         raise UsageError(f"{folder}: no such folder")
     static = _static(args, config)
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in TRIAL_SUFFIXES)
-    if static is not None:  # the static trial is not a throw
-        files = [p for p in files if p.resolve() != Path(args.static).resolve()]
+    statics = {Path(args.static).resolve()} if static is not None else set()
+    if config.metadata is not None:  # and the metadata table's static trials
+        from . import metadata
+
+        table = metadata.read_table(config.metadata, metadata.columns(config))
+        statics |= {Path(s.static_file).resolve() for s in table.subjects if s.static_file}
+    files = [p for p in files if p.resolve() not in statics]  # a static trial is not a throw
     if not files:
         raise UsageError(f"{folder}: no {', '.join(TRIAL_SUFFIXES)} files")
     units = trial_units(config)

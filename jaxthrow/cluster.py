@@ -144,6 +144,12 @@ def analyze_task(trials: Sequence, config, chunk: int, static=None):
     return prepared, analyses, failures
 
 
+def _analyze_part(part: tuple, config, chunk: int):
+    """:func:`analyze_task` of one chunk's ``(trials, static)``."""
+    trials, static = part
+    return analyze_task(trials, config, chunk, static)
+
+
 def _why(e: BaseException) -> str:
     """A task's exception as a trial's failure."""
     name = type(e).__name__
@@ -229,6 +235,8 @@ def analyze_many(
     from .results import Results
 
     parts = [list(trials[i : i + chunk]) for i in range(0, len(trials), chunk)]
+    each = isinstance(static, (list, tuple))  # one static trial per trial: each chunk its own
+    statics = [list(static[i : i + chunk]) if each else static for i in range(0, len(trials), chunk)]
     results: dict[int, tuple] = {}
     n = [0]
 
@@ -240,8 +248,12 @@ def analyze_many(
         if progress is not None:
             progress("analyze", n[0], len(trials))
 
-    scattered = [client.scatter(p, hash=False) for p in parts]  # each trial once, not in the task graph
-    _tasks(client, analyze_task, scattered, (config, chunk, static), done)
+    if static is None:
+        scattered = [client.scatter(p, hash=False) for p in parts]  # each trial once, not in the task graph
+        _tasks(client, analyze_task, scattered, (config, chunk), done)
+    else:  # with each chunk's static trials
+        scattered = [client.scatter((p, s), hash=False) for p, s in zip(parts, statics)]
+        _tasks(client, _analyze_part, scattered, (config, chunk), done)
     prepared, analyses, failed = [], [], {}
     for k in range(len(parts)):
         p, a, f = results[k]

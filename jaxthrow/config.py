@@ -26,7 +26,9 @@ Sections and keys (defaults in brackets):
     [``"filename_new"``]: the trial's file name or stem; ``trial`` [``"session_pitch"``]: its name in the
     results; ``body_mass_kg`` [``"session_mass_kg"``]; ``height_m`` [``"session_height_m"``]; ``handedness``
     [``"handedness"``]: right/left; ``release_time_s`` [``"release_time_s"``]: s from the file's first frame
-    (with ``release.method = "metadata"``). Other columns are ignored.
+    (with ``release.method = "metadata"``); ``static_file`` [``"static_file"``, not in OBP's table]: the
+    subject's static trial, a file name relative to the table's folder, which calibrates the subject
+    (``jaxthrow.pipeline.prepare``; ``--static`` wins). Other columns are ignored.
 ``[filter]``
     ``cutoff_hz`` [``"residual"``]: a fixed cutoff in Hz for every marker, or ``"residual"``: one cutoff per
     marker by Winter's residual analysis (:func:`jaxthrow.signal.residual_cutoff`, the paper's rule) on
@@ -180,6 +182,12 @@ class Config:
     )
     metadata_release_time_s: str = _f(
         "metadata", "column: release (s from the first frame)", "release_time_s", key="release_time_s"
+    )
+    metadata_static_file: str = _f(
+        "metadata",
+        "column: the subject's static trial, a file relative to the table's folder",
+        "static_file",
+        key="static_file",
     )
     check_body_mass_kg: tuple[float, float] = _f(
         "checks", "plausible body mass [low, high] (kg)", (30.0, 200.0), key="body_mass_kg"

@@ -14,6 +14,8 @@ role (config key)         default column              value
 ``height_m``              ``session_height_m``        m, > 0
 ``handedness``            ``handedness``              ``right``/``left`` (``R``/``L``)
 ``release_time_s``        ``release_time_s``          s from the file's first frame
+``static_file``           ``static_file``             the subject's static trial: a file name relative
+                                                      to the table's folder (not in OBP's table)
 ========================  ==========================  ============================================
 
 Other columns are ignored; an empty cell is unknown. A column other than ``file`` may be absent, unless the
@@ -33,7 +35,7 @@ from importlib import resources
 from pathlib import Path, PurePath
 from typing import NamedTuple
 
-ROLES = ("file", "trial", "body_mass_kg", "height_m", "handedness", "release_time_s")
+ROLES = ("file", "trial", "body_mass_kg", "height_m", "handedness", "release_time_s", "static_file")
 OBP_COLUMNS = {
     "file": "filename_new",
     "trial": "session_pitch",
@@ -41,13 +43,15 @@ OBP_COLUMNS = {
     "height_m": "session_height_m",
     "handedness": "handedness",
     "release_time_s": "release_time_s",
+    "static_file": "static_file",  # not in OBP's table: absent, no static trial
 }
 _HANDS = {"right": "right", "r": "right", "left": "left", "l": "left"}
 
 
 class Subject(NamedTuple):
     """One row of a metadata table, parsed: ``None`` where the table has no value. ``row``: every cell as
-    written (ignored columns included); ``line``: its line in the file."""
+    written (ignored columns included); ``line``: its line in the file; ``static_file``: the static trial's path
+    (relative names resolved against the table's folder)."""
 
     row: dict[str, str]
     line: int
@@ -56,6 +60,7 @@ class Subject(NamedTuple):
     height_m: float | None
     handedness: str | None
     release_time_s: float | None
+    static_file: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,6 +149,7 @@ def _read(path: Path, mtime_ns: int, columns: tuple[tuple[str, str], ...], expli
                 _number(path, line, cols["release_time_s"], v["release_time_s"], "s", False)
                 if v["release_time_s"]
                 else None,
+                str(path.parent / v["static_file"]) if v["static_file"] else None,
             )
         )
     return Table(path, cols, tuple(subjects))
@@ -174,12 +180,12 @@ def bundled() -> Table:
 
 def apply(trial, subject: Subject | None):
     """``trial`` (a :class:`jaxthrow.io.Trial`) with ``subject``'s values over its own: ``body_mass``,
-    ``height``, and in ``metadata`` the row's cells plus the parsed ``trial``, ``handedness`` and
-    ``release_time_s`` where the row has them."""
+    ``height``, and in ``metadata`` the row's cells plus the parsed ``trial``, ``handedness``,
+    ``release_time_s`` and ``static_file`` (its path) where the row has them."""
     if subject is None:
         return trial
     meta = {**trial.metadata, **subject.row}
-    for k in ("trial", "handedness", "release_time_s"):
+    for k in ("trial", "handedness", "release_time_s", "static_file"):
         v = getattr(subject, k)
         if v is not None:
             meta[k] = repr(v) if isinstance(v, float) else v

@@ -914,15 +914,21 @@ def prepare_many(
     config: Config = Config(),
     progress: Callable[[str, int, int], None] | None = None,
     *,
-    static: Trial | None = None,
+    static: Trial | Sequence[Trial | None] | None = None,
 ) -> tuple[list[Prepared], dict[str, str]]:
     """Stages 1-5 and the plausibility checks of each trial: ``(prepared, failures)``, the trials that passed and
     ``{file: why}`` of those that did not (a ``ValueError``: a missing marker, a trial too short, ...).
-    ``static``: one static trial of the subject of every trial (:func:`prepare`), calibrated once."""
+    ``static``: one static trial of the subject of every trial (:func:`prepare`), calibrated once, or one per
+    trial (``None``: from its own frames)."""
+    statics = list(static) if isinstance(static, (list, tuple)) else [static] * len(trials)
+    if len(statics) != len(trials):
+        raise ValueError(
+            f"prepare_many: {len(statics)} static trials for {len(trials)} trials, expected one each"
+        )
     prepared, failures = [], {}
-    for i, trial in enumerate(trials):
+    for i, (trial, s) in enumerate(zip(trials, statics)):
         try:
-            prepared.append(checks.check_prepared(prepare(trial, config, static=static), config))
+            prepared.append(checks.check_prepared(prepare(trial, config, static=s), config))
         except ValueError as e:
             failures[str(trial.path)] = " ".join(str(e).split())
         if progress is not None:
@@ -951,7 +957,7 @@ def analyze_many(
     progress: Callable[[str, int, int], None] | None = None,
     *,
     client=None,
-    static: Trial | None = None,
+    static: Trial | Sequence[Trial | None] | None = None,
     **run,
 ) -> Results:
     """Analyse many trials (see :func:`analyze`): stages 1-5 per trial, 6-8 vmapped ``chunk`` trials at a time.
@@ -960,7 +966,7 @@ def analyze_many(
     ``Results.failures`` and the others go on. ``progress(stage, done, total)`` is called as work completes.
     ``run``: :func:`run_prepared`'s keywords (``pad``). ``client``: a ``dask.distributed.Client``; each chunk is
     then a task on its workers (:func:`jaxthrow.cluster.analyze_many`; the same results). ``static``: a static
-    trial of the subject of every trial, which calibrates it (:func:`prepare`).
+    trial of the subject of every trial, which calibrates it (:func:`prepare`), or one per trial (or ``None``).
     """
     if client is not None:
         from . import cluster

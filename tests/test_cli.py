@@ -126,7 +126,8 @@ def test_bad_config_key_is_one_line(tmp_path):
 def test_analyze_and_batch_with_a_static_trial(tmp_path):
     """``--static``: the subject calibrated from a static trial (here the first frame of a bundled pitch, held for
     as many frames with 0.5 mm noise: the pitch's compiled programs serve), named in the report; in a batch, one
-    static trial for the folder, left out of the trials when it is in it."""
+    static trial for the folder, left out of the trials when it is in it, or each trial's from the metadata table's
+    ``static_file`` column."""
     from jaxthrow.io import read_c3d
     from jaxthrow.pipeline import prepare
 
@@ -155,6 +156,11 @@ def test_analyze_and_batch_with_a_static_trial(tmp_path):
     assert rc == 0, err
     assert "1 of 1 trials analysed" in stdout
     assert load(tmp_path / "b")[0].attrs["static_file"] == str(static)
+    table = tmp_path / "meta.csv"  # the metadata.static_file column: relative to the table's folder
+    table.write_text(f"filename_new,static_file\n{path.name},in/static.csv\n")
+    rc, stdout, err = _run(["batch", folder, "--metadata", table, "--out", tmp_path / "m", "--no-figures"])
+    assert rc == 0 and "1 of 1 trials analysed" in stdout, err
+    assert load(tmp_path / "m")[0].attrs["static_file"] == str((tmp_path / "in" / "static.csv").resolve())
     rc, stdout, err = _run(["batch", folder, "--out", tmp_path / "b", "--no-figures"])  # without it: refused
     assert rc == 2 and err == (
         f"jaxthrow: error: {tmp_path / 'b'}: holds results of subjects calibrated from the static trial {static}; "

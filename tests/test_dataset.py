@@ -295,3 +295,27 @@ def test_config_gap_and_metadata_keys():
         Config(max_fill_s=-1)
     with pytest.raises(ValueError, match=r"metadata.file = '', expected a column name"):
         Config(metadata_file="")
+
+
+def test_metadata_static_file_column(tmp_path):
+    """``metadata.static_file`` (column ``static_file``): the subject's static trial, relative to the table's
+    folder (an absolute path as written); absent or empty: none."""
+    path = tmp_path / "meta.csv"
+    path.write_text(
+        "filename_new,session_mass_kg,static_file\n"
+        "p1.c3d,80,static/s1.c3d\n"
+        "p2.c3d,80,/data/s2.trc\n"
+        "p3.c3d,80,\n"
+    )
+    table = metadata.read_table(path)
+    assert table.find("p1.c3d").static_file == str(tmp_path / "static" / "s1.c3d")
+    assert table.find("p2.c3d").static_file == "/data/s2.trc" and table.find("p3.c3d").static_file is None
+    trial = Trial(Path("p1.c3d"), ("A",), np.zeros((2, 1, 3)), 360.0)
+    assert metadata.apply(trial, table.find("p1.c3d")).metadata["static_file"] == str(
+        tmp_path / "static/s1.c3d"
+    )
+    assert not metadata.apply(trial, table.find("p3.c3d")).metadata.get("static_file")  # the empty cell
+    with pytest.raises(
+        ValueError, match=r"no column 'static' \(the trial's static file; set metadata.static_file"
+    ):
+        metadata.read_table(path, {"static_file": "static"})  # a renamed column must exist
