@@ -396,6 +396,13 @@ def test_bad_static_trials(truth, known_hand, static):
         "fill them, or raise gaps.max_fill_s"
     )
 
+    # a marker missing at the start: the marker-complete part is calibrated (181 frames: the programs above)
+    late = synthetic.static_trial(model, duration_s=210 / 360, rate=360.0, noise_mm=1.0, seed=2, path=STATIC)
+    X = np.array(late.markers)
+    X[:30, late.labels.index("RELB")] = np.nan
+    _, cal = _calibrate_static(dataclasses.replace(late, markers=X), known_hand)
+    assert bool(cal.converged) and float(np.max(cal.rms_mm[7:])) < 3.0
+
     X = np.array(static.markers)
     X[:, static.labels.index("RFIN")] += np.linspace(0.0, 0.08, len(X))[:, None] * [
         1.0,

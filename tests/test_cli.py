@@ -129,10 +129,9 @@ def test_analyze_and_batch_with_a_static_trial(tmp_path):
     static trial for the folder, left out of the trials when it is in it, or each trial's from the metadata table's
     ``static_file`` column."""
     from jaxthrow.io import read_c3d
-    from jaxthrow.pipeline import prepare
 
     path = bundled_trials()[1]  # analysed above (one trial a chunk)
-    trial = prepare(read_c3d(path)).trial  # as many frames as the pitch keeps: its filter's program serves
+    trial = read_c3d(path)  # as many frames as the pitch (no gap cuts it): its filter's program serves
     assert not np.isnan(trial.markers[0]).any()
     rng = np.random.default_rng(0)
     x = trial.markers[0] + rng.normal(0.0, 5e-4, trial.markers.shape)
