@@ -104,7 +104,12 @@ def __getattr__(name):
 
 
 class _MovedFinder:
-    """``import jaxthrow.<old path>``: the module at its new path (:data:`_MOVED`), under both names."""
+    """``import jaxthrow.<old path>``: the module at its new path (:data:`_MOVED`), under both names. The import
+    system sets the module's ``__spec__`` to the old path's between :meth:`create_module` and :meth:`exec_module`;
+    the latter puts the module's own back, or the relative imports inside its functions would resolve against the
+    old path's package (``ImportWarning: __package__ != __spec__.parent``)."""
+
+    _specs: dict = {}
 
     @staticmethod
     def find_spec(fullname, path=None, target=None):
@@ -115,11 +120,13 @@ class _MovedFinder:
     @staticmethod
     def create_module(spec):
         package, _, name = spec.name.rpartition(".")
-        return importlib.import_module(f"{package}.{_MOVED[name]}.{name}")
+        module = importlib.import_module(f"{package}.{_MOVED[name]}.{name}")
+        _MovedFinder._specs[spec.name] = module.__spec__
+        return module
 
     @staticmethod
     def exec_module(module):
-        pass
+        module.__spec__ = _MovedFinder._specs.pop(module.__spec__.name)
 
 
 def __dir__():

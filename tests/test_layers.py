@@ -116,9 +116,11 @@ def test_the_rigid_body_library_loads_no_edge():
     assert done.stdout.strip() == "[]", done.stdout
 
 
-def test_the_old_module_paths_are_the_new_modules():
-    """``jaxthrow.pipeline`` (before issue 17) is ``jaxthrow.analysis.pipeline``, as ``jt.<name>`` and to import."""
+def test_the_old_module_paths_are_the_new_modules(tmp_path):
+    """``jaxthrow.pipeline`` (before issue 17) is ``jaxthrow.analysis.pipeline``, as ``jt.<name>`` and to import;
+    each module keeps its own ``__spec__``, so the relative imports inside its functions still resolve."""
     import importlib
+    import warnings
 
     import jaxthrow as jt
 
@@ -126,7 +128,11 @@ def test_the_old_module_paths_are_the_new_modules():
         new = importlib.import_module(f"jaxthrow.{layer}.{old}")
         assert importlib.import_module(f"jaxthrow.{old}") is new, old
         assert getattr(jt, old) is new, old
+        assert new.__spec__.name == f"jaxthrow.{layer}.{old}", old
     from jaxthrow.dynamics import rnea
 
     assert rnea is jt.rnea
     assert all(getattr(jt, n) is not None for n in jt.__all__)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # ImportWarning: __package__ != __spec__.parent, before the fix
+        assert jt.synthetic.lab_mapping(tmp_path / "m.toml").is_file()  # its `from .mapping import` inside

@@ -200,7 +200,7 @@ def test_outcome_prescribes_elbow_varus_as_the_pipeline_does(pitch):
     """On the 14-DOF model the outcome's induced accelerations move elbow_VV as measured (the pipeline's stage 7,
     ``iaa.prescribed_accelerations``), not by its torque: all sources still sum to the change of velocity, and
     elbow_VV's row holds only its own motion."""
-    from jaxthrow.iaa import prescribed_accelerations
+    from jaxthrow.analysis.iaa import prescribed_accelerations
 
     model = jt.models.hirashima2008(elbow_varus=True)
     iv = model.dof_index(ELBOW_VARUS)
