@@ -1,5 +1,6 @@
 """The dynamics core against Pinocchio (via the URDF export), MuJoCo (via MJCF), and identities."""
 
+import dataclasses
 import functools
 
 import equinox as eqx
@@ -568,3 +569,33 @@ def test_export_is_text_with_the_dof_order():
     urdf, mjcf = jt.to_urdf(model), jt.to_mjcf(model)
     assert urdf.count("<joint") == 13 + len(model.marker_names)
     assert [line.split('"')[1] for line in mjcf.splitlines() if "<joint " in line] == list(model.dof_names)
+
+
+def test_locked_dof_is_the_model_held_there(rng):
+    """``Model.locked(dof, q)``: the other DOFs' markers, mass matrix and inverse dynamics are the full model's with
+    that DOF held at ``q`` and still; on a random tree, a revolute and a prismatic DOF, each with children, segments
+    and points on its body; and the 14-DOF thrower's ``elbow_VV`` locked at 0 is the 13-DOF one."""
+    for kind in (jt.model.REVOLUTE, jt.model.PRISMATIC):
+        model = random_tree(rng, 7, p_prismatic=0.0, p_massless=0.0)
+        j = next(i for i in range(1, model.nq) if model.parents[i] >= 0 and i in model.parents)
+        types = tuple(kind if i == j else t for i, t in enumerate(model.joint_types))
+        model = dataclasses.replace(model, joint_types=types)
+        qj = 0.7
+        locked = model.locked(model.dof_names[j], qj)
+        keep = [i for i in range(model.nq) if i != j]
+        for q, qd, qdd in states(rng, locked.nq, 3):
+            full = [np.insert(x, j, v) for x, v in ((q, qj), (qd, 0.0), (qdd, 0.0))]
+            np.testing.assert_allclose(
+                jt.marker_positions(locked, q), jt.marker_positions(model, full[0]), atol=1e-13
+            )
+            M = np.asarray(jt.crba(model, full[0]))
+            np.testing.assert_allclose(jt.crba(locked, q), M[np.ix_(keep, keep)], atol=1e-11)
+            np.testing.assert_allclose(
+                jt.rnea(locked, q, qd, qdd), np.asarray(jt.rnea(model, *full))[keep], atol=1e-10
+            )
+    m13, m14 = jt.models.hirashima2008(), jt.models.hirashima2008(elbow_varus=True).locked("elbow_VV")
+    assert m14.dof_names == m13.dof_names and m14.parents == m13.parents
+    for a, b in zip(jax.tree.leaves(m14), jax.tree.leaves(m13)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="root DOF"):
+        model.locked(model.dof_names[0])

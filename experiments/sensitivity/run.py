@@ -8,7 +8,13 @@ release speed at a fixed peak elbow varus (``optimize.py``, run after this scrip
 The real pitches: the default configuration (:class:`jaxthrow.Config`), stages 1-8 by
 :func:`jaxthrow.pipeline.prepare` and :func:`jaxthrow.pipeline.run_prepared`, so each pitch keeps its calibrated
 subject model; release speed is re-simulated under the inverse-dynamics forces of the fitted motion
-(:func:`jaxthrow.sensitivity.simulation_inputs`). Writes ``output/results.pkl``, ``RESULTS.md`` and
+(:func:`jaxthrow.sensitivity.simulation_inputs`). The fit's ``elbow_VV`` is locked at its mean over the
+Monte-Carlo's window (:meth:`jaxthrow.Model.locked`), the elbow the paper's two-DOF hinge: in a re-simulation
+that drives ``elbow_VV`` by its own torque the varus moment is that input torque, unchanged by any other
+torque's change (the varus budget of ``optimize.py`` could never bind), and a perturbation of it perturbs a
+constraint's reaction; the pipeline's induced accelerations prescribe it for the same reason.
+
+Writes ``output/results.pkl``, ``RESULTS.md`` and
 ``sensitivity.png`` beside this file (``optimize.py`` adds its section and ``tradeoff.png``).
 """
 
@@ -28,6 +34,7 @@ from jaxthrow import sensitivity as S
 from jaxthrow.analysis import pipeline
 from jaxthrow.analysis.results import trial_name
 from jaxthrow.io import bundled_trials
+from jaxthrow.throwing.models import ELBOW_VARUS
 from jaxthrow.throwing.synthetic import lab_model, synthetic_pitch
 
 HERE = Path(__file__).parent
@@ -56,7 +63,13 @@ def pitches(names=None):
     if trials:
         prepared = [pipeline.prepare(tr, Config()) for tr in trials]
         for pr, a in zip(prepared, pipeline.run_prepared(prepared, Config())):
-            out.append((trial_name(pr.trial), pr.model, *(np.asarray(x) for x in (a.t, a.q, a.qd, a.qdd))))
+            model, t, q, qd, qdd = pr.model, *(np.asarray(x) for x in (a.t, a.q, a.qd, a.qdd))
+            if ELBOW_VARUS in model.dof_names:  # the elbow as the paper's hinge (module docstring)
+                i = model.dof_index(ELBOW_VARUS)
+                sel = (t >= MC_WINDOW[0] - 1e-9) & (t <= 1e-9)
+                model = model.locked(ELBOW_VARUS, float(np.mean(q[sel, i])))
+                q, qd, qdd = (np.delete(x, i, axis=1) for x in (q, qd, qdd))
+            out.append((trial_name(pr.trial), model, t, q, qd, qdd))
     return out
 
 
@@ -122,7 +135,9 @@ def write(results):
     L += [
         (
             "Real pitches: the default configuration (de Leva BSIP, lab-marker calibration, per-frame IK), each with "
-            "its calibrated subject model; synthetic: the fastball's exact motion on the thrower the demo samples "
+            "its calibrated subject model, `elbow_VV` locked at its mean over -150 .. 0 ms (the elbow as the "
+            "paper's hinge, so that the varus moment is the hinge's reaction to the motion; `run.py`'s docstring); "
+            "synthetic: the fastball's exact motion on the thrower the demo samples "
             "(`synthetic.lab_model`). Release (MP) speed is re-simulated "
             "by RK4 (0.25 ms) under the inverse-dynamics forces of the motion, from the window's start to release; "
             "every gradient is one reverse pass of `sensitivity.release_speed_gradients` (exact: the tests check it "

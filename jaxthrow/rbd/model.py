@@ -23,6 +23,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .spatial import rotation
+
 REVOLUTE = "revolute"
 PRISMATIC = "prismatic"
 STANDARD_GRAVITY = 9.80665
@@ -123,6 +125,49 @@ class Model(eqx.Module):
             marker_offset=jnp.concatenate(offsets).reshape(-1, 3),
             marker_names=tuple(names),
             marker_body=tuple(bodies),
+        )
+
+    def locked(self, dof: str, q: float = 0.0) -> Model:
+        """This model with the DOF ``dof`` held at ``q`` (rad or m) and removed: its joint's placement at ``q``
+        folds into its children's placements, and its body's segments and points into its parent's body. The
+        other DOFs' kinematics and dynamics are those of this model with ``dof`` at ``q`` and still (e.g. the
+        14-DOF thrower's ``elbow_VV`` locked at 0 is the 13-DOF one). ``ValueError`` for an unknown DOF, or a root
+        DOF whose body carries segments or points (there is no body to fold them into)."""
+        j = self.dof_index(dof)
+        k = self.parents[j]
+        on_body = [self.segment_names[s] for s, b in enumerate(self.segment_body) if b == j]
+        on_body += [self.marker_names[m] for m, b in enumerate(self.marker_body) if b == j]
+        if k < 0 and on_body:
+            raise ValueError(f"locked: {dof!r} is a root DOF and its body carries {', '.join(on_body)}")
+        R0, p0, a = self.joint_rotation[j], self.joint_position[j], self.joint_axis[j]
+        if self.joint_types[j] == PRISMATIC:
+            R, p = R0, p0 + R0 @ a * q
+        else:
+            R, p = R0 @ rotation(a, jnp.asarray(q, dtype=float)), p0
+        child = jnp.array([self.parents[i] == j for i in range(self.nq)])[:, None]
+        pos = jnp.where(child, self.joint_position @ R.T + p, self.joint_position)
+        rot = jnp.where(child[:, :, None], R @ self.joint_rotation, self.joint_rotation)
+        seg = jnp.array([b == j for b in self.segment_body])[:, None]
+        mark = jnp.array([b == j for b in self.marker_body])[:, None]
+        keep = [i for i in range(self.nq) if i != j]
+        new = {i: n for n, i in enumerate(keep)}
+        body = lambda b: new[k if b == j else b]
+        return dataclasses.replace(
+            self,
+            joint_position=pos[np.array(keep)],
+            joint_rotation=rot[np.array(keep)],
+            joint_axis=self.joint_axis[np.array(keep)],
+            segment_com=jnp.where(seg, self.segment_com @ R.T + p, self.segment_com),
+            segment_inertia=jnp.where(seg[:, :, None], R @ self.segment_inertia @ R.T, self.segment_inertia),
+            marker_offset=jnp.where(mark, self.marker_offset @ R.T + p, self.marker_offset),
+            dof_names=tuple(self.dof_names[i] for i in keep),
+            parents=tuple(
+                -1 if P < 0 else new[P]
+                for P in (k if self.parents[i] == j else self.parents[i] for i in keep)
+            ),
+            joint_types=tuple(self.joint_types[i] for i in keep),
+            segment_body=tuple(body(b) for b in self.segment_body),
+            marker_body=tuple(body(b) for b in self.marker_body),
         )
 
     def body_inertias(self):
