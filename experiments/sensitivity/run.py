@@ -8,11 +8,11 @@ release speed at a fixed peak elbow varus (``optimize.py``, run after this scrip
 The real pitches: the default configuration (:class:`jaxthrow.Config`), stages 1-8 by
 :func:`jaxthrow.pipeline.prepare` and :func:`jaxthrow.pipeline.run_prepared`, so each pitch keeps its calibrated
 subject model; release speed is re-simulated under the inverse-dynamics forces of the fitted motion
-(:func:`jaxthrow.sensitivity.simulation_inputs`). The fit's ``elbow_VV`` is locked at its mean over the
-Monte-Carlo's window (:meth:`jaxthrow.Model.locked`), the elbow the paper's two-DOF hinge: in a re-simulation
-that drives ``elbow_VV`` by its own torque the varus moment is that input torque, unchanged by any other
-torque's change (the varus budget of ``optimize.py`` could never bind), and a perturbation of it perturbs a
-constraint's reaction; the pipeline's induced accelerations prescribe it for the same reason.
+(:func:`jaxthrow.sensitivity.simulation_inputs`), every DOF driven by its generalized force, ``elbow_VV``'s
+too: its force is the varus moment, so in these re-simulations the varus moment stays at its input whatever the
+other torques do (``optimize.py``'s varus budget cannot bind on the real pitches), and a change of it is a change
+of a constraint's reaction (the pipeline's induced accelerations prescribe ``elbow_VV`` for that reason; see
+docs/architecture.md, *The sensitivity studies on the 14-DOF fit*).
 
 Writes ``output/results.pkl``, ``RESULTS.md`` and
 ``sensitivity.png`` beside this file (``optimize.py`` adds its section and ``tradeoff.png``).
@@ -34,7 +34,6 @@ from jaxthrow import sensitivity as S
 from jaxthrow.analysis import pipeline
 from jaxthrow.analysis.results import trial_name
 from jaxthrow.io import bundled_trials
-from jaxthrow.throwing.models import ELBOW_VARUS
 from jaxthrow.throwing.synthetic import lab_model, synthetic_pitch
 
 HERE = Path(__file__).parent
@@ -63,13 +62,7 @@ def pitches(names=None):
     if trials:
         prepared = [pipeline.prepare(tr, Config()) for tr in trials]
         for pr, a in zip(prepared, pipeline.run_prepared(prepared, Config())):
-            model, t, q, qd, qdd = pr.model, *(np.asarray(x) for x in (a.t, a.q, a.qd, a.qdd))
-            if ELBOW_VARUS in model.dof_names:  # the elbow as the paper's hinge (module docstring)
-                i = model.dof_index(ELBOW_VARUS)
-                sel = (t >= MC_WINDOW[0] - 1e-9) & (t <= 1e-9)
-                model = model.locked(ELBOW_VARUS, float(np.mean(q[sel, i])))
-                q, qd, qdd = (np.delete(x, i, axis=1) for x in (q, qd, qdd))
-            out.append((trial_name(pr.trial), model, t, q, qd, qdd))
+            out.append((trial_name(pr.trial), pr.model, *(np.asarray(x) for x in (a.t, a.q, a.qd, a.qdd))))
     return out
 
 
@@ -122,22 +115,12 @@ def write(results):
     head = "| | " + " | ".join(names) + " |"
     rule = "|---|" + "---|" * len(names)
     L = ["# Sensitivity studies: the synthetic fastball and the three bundled real pitches", ""]
-    if any("elbow_VV" not in r["dof_names"] for r in results if r["name"] != "synthetic"):
-        L += [
-            (
-                "**Measured on the 13-DOF fit of the real pitches, before the lab-marker fit's elbow got its third "
-                "DOF (`elbow_VV`; docs/architecture.md, *The elbow's third freedom*); not re-run on the 14-DOF fit. "
-                "On that fit the calibrated pronation axis was tilted 22-34 deg and the elbow angle read 41-49 deg "
-                "low, so the real-pitch figures below, the elbow's above all, carry that error.**"
-            ),
-            "",
-        ]
     L += [
         (
             "Real pitches: the default configuration (de Leva BSIP, lab-marker calibration, per-frame IK), each with "
-            "its calibrated subject model, `elbow_VV` locked at its mean over -150 .. 0 ms (the elbow as the "
-            "paper's hinge, so that the varus moment is the hinge's reaction to the motion; `run.py`'s docstring); "
-            "synthetic: the fastball's exact motion on the thrower the demo samples "
+            "its calibrated subject model (14 DOFs: `elbow_VV` is driven by its own torque, the varus moment, in "
+            "the re-simulations; `run.py`'s docstring); synthetic: the fastball's exact motion on the thrower the "
+            "demo samples "
             "(`synthetic.lab_model`). Release (MP) speed is re-simulated "
             "by RK4 (0.25 ms) under the inverse-dynamics forces of the motion, from the window's start to release; "
             "every gradient is one reverse pass of `sensitivity.release_speed_gradients` (exact: the tests check it "
@@ -383,6 +366,18 @@ def tradeoff_figure(opt, path):
     pitches = opt["pitches"]
     fig, ax = plt.subplots(1, len(pitches), figsize=(6.2 * len(pitches), 4.6), squeeze=False)
     for a, r in zip(ax[0], pitches):
+        infeasible = [r["varus0"] + x["budget"] for x in r["rows"] if not np.isfinite(x["v"])]
+        if infeasible:
+            a.text(
+                0.5,
+                0.5,
+                f"{len(infeasible)} caps, {min(infeasible):.0f}-{max(infeasible):.0f} N m:\n"
+                "no change within the bounds meets them",
+                transform=a.transAxes,
+                ha="center",
+                va="center",
+                color="0.35",
+            )
         r = {**r, "rows": [x for x in r["rows"] if np.isfinite(x["v"])]}
         caps = [r["varus0"] + x["budget"] for x in r["rows"]]
         a.plot(
@@ -432,27 +427,36 @@ differentiated array; `release_speed_gradients` differentiates only the arrays i
 
 ## Notes
 
-* **What release speed depends on.** Geometry, not mass: the forearm's length (elasticity +0.6 to +0.7 on the real
-  pitches, +0.29 on the synthetic) and the hand's (+0.22 to +0.34), at the same joint motion and forces over the
-  last 20 ms. Inertial factors stay within +-0.1 on the real pitches; the hand's mass and CoM lower it (-0.02 to
-  -0.21). Per +10 % of one torque in the window, release speed moves by at most 0.3 m/s; the pronation torque
-  (elbow_PS) matters most, with the opposite sign on the synthetic pitch (+0.29) and on the real ones (-0.12 to
-  -0.24), and 1 ms of its timing moves 3034_1 by +0.77 m/s.
+* **What release speed depends on.** Geometry, not mass: the forearm's length (elasticity +0.63 to +0.69 on the
+  real pitches, +0.29 on the synthetic) and the hand's (+0.22 to +0.34), at the same joint motion and forces over
+  the last 20 ms. Inertial factors stay within +-0.07 on the real pitches; the hand's mass and CoM lower it (-0.02
+  to -0.21). Per +10 % of one torque in the window, release speed moves by at most 0.29 m/s (the synthetic
+  pitch's pronation torque). On the real pitches the largest is `elbow_VV`'s (-0.15 to -0.21 m/s), the varus
+  moment, which in these re-simulations is an input: read it as what a weaker varus restraint would do, not as a
+  muscle's (docs/architecture.md, *The sensitivity studies on the 14-DOF fit*); of the muscles', shoulder_ED's
+  (+0.10 to +0.11 on 3034_1 and 3132_1) and elbow_EF's (+0.12 on 1562_1). 1 ms of timing moves release speed
+  by at most 0.21 m/s (shoulder_ED, 1562_1). On the 13-DOF fit before (the tilted pronation axis), the pronation
+  torque had seemed to matter most on the real pitches (-0.12 to -0.24 m/s); on the 14-DOF fit it is within
+  +-0.04.
 * **Window length.** Open loop, the chain under fixed forces is unstable: from -150 ms the largest elasticity is
-  5.0 on the synthetic pitch and 1.2-2.0 on the real ones (0.3-0.7 from -20 ms). Read the long windows' gradients
-  as exact derivatives of an unstable map, not as effects.
-* **BSIP Monte-Carlo.** The peak varus and IR moments move 1.8-2.0 % (1 s.d.) on every pitch, the first-order
-  estimate within 3 % of the sampled s.d.; the shares of the largest sources by at most 0.007 (any share: 0.023).
-  On 3034_1 and 3132_1 the
-  largest source of a DOF's velocity changes in 250 and 213 of 13,000 (model, DOF) cases: where two sources are
-  nearly tied, the ranking is not robust to the BSIP table.
-* **Optimization.** On both pitches the speed-optimal change lowers the peak varus (synthetic -0.8 N m for +3.7
-  m/s; 3034_1 -10.3 N m for +4.0 m/s, by moving the hand's speed peak, 13.5 ms before the detected release, onto
-  it), so a budget at or above the nominal peak never binds. Below it, the budget binds on the synthetic pitch for
-  every cap down to -30 N m (the curve is concave: ~70 mm/s per N m near the unconstrained optimum, ~200 near the
-  tightest cap), and on 3034_1 only between ~113 and 116.8 N m (-12.5 N m: -0.09 m/s); no change within +-10 % and
-  +-5 ms meets a cap below ~113 N m there. Most shifts sit at their +-5 ms bounds. The problem has many local
-  optima (the open-loop re-simulation, and the peak varus a maximum over time), hence the two sweeps.
+  5.0 on the synthetic pitch and 0.6-1.8 on the real ones (0.63-0.69 from -20 ms). Read the long windows'
+  gradients as exact derivatives of an unstable map, not as effects.
+* **BSIP Monte-Carlo.** The peak varus and IR moments move 1.8-2.2 % (1 s.d.) on every pitch, the first-order
+  estimate within 3 % of the sampled s.d.; the shares of the three largest sources by at most 0.018 (any share:
+  0.023). The induced accelerations prescribe `elbow_VV`, as the pipeline's do: driven by its torque, it came out
+  the second source of shoulder IR velocity (share -0.25 to -0.40), the artefact the pipeline avoids. The largest
+  source of a DOF's velocity changes in 106 (3034_1), 0 (1562_1) and 217 (3132_1) of 14,000 (model, DOF) cases:
+  where two sources are nearly tied, the ranking is not robust to the BSIP table.
+* **Optimization.** On the synthetic pitch the speed-optimal change lowers the peak varus a little (-0.8 N m for
+  +3.7 m/s, 27.0 -> 30.8), so a budget at or above the nominal peak never binds; below it the budget binds for
+  every cap down to -30 N m, at +120 mm/s of release speed per N m of peak varus (least squares over the
+  unconstrained optimum and the 9 binding caps). On 3034_1 the unconstrained optimum reaches 30.7 m/s (+7.9) at
+  the nominal peak varus (125.5 N m), and every cap below nominal is infeasible: in these re-simulations the varus
+  moment is `elbow_VV`'s input torque, which no change of the five DOFs' torques moves. So a binding budget on a
+  real pitch, which issue 18 asks for, is not shown; it needs a re-simulation that prescribes `elbow_VV`
+  (docs/architecture.md). On the 13-DOF fit before, the budget bound on 3034_1 only between ~113 and 116.8 N m.
+  The open-loop gains are large (+35 % on 3034_1 from +-10 % and +-5 ms of five torques): exact optima of an
+  unstable map, not gains a pitcher could make. The problem has many local optima, hence the two sweeps.
 * Run `run.py` (the study, ~10 min), then `optimize.py` (~10 min); `output/results.pkl` and `optimize.pkl` keep the
   numbers, `run.render()` rewrites this file and the figures from them.
 """.splitlines()
