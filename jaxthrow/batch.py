@@ -90,7 +90,7 @@ def static_trials(
     the file its row of ``subject.metadata`` names (the ``metadata.static_file`` column; :mod:`jaxthrow.metadata`),
     read once each by ``read(path)``, else ``None``. Returns them and ``{file: why}`` of the trials whose static
     trial could not be read (a ``ValueError`` of ``read``)."""
-    from . import metadata
+    from .throwing import metadata
 
     if static is not None or config.metadata is None:
         return [static] * len(trials), {}

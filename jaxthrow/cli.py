@@ -289,7 +289,7 @@ def _batch(args) -> int:
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in TRIAL_SUFFIXES)
     statics = {Path(args.static).resolve()} if static is not None else set()
     if config.metadata is not None:  # and the metadata table's static trials
-        from . import metadata
+        from .throwing import metadata
 
         table = metadata.read_table(config.metadata, metadata.columns(config))
         statics |= {Path(s.static_file).resolve() for s in table.subjects if s.static_file}

@@ -248,12 +248,9 @@ def analyze_many(
         if progress is not None:
             progress("analyze", n[0], len(trials))
 
-    if static is None:
-        scattered = [client.scatter(p, hash=False) for p in parts]  # each trial once, not in the task graph
-        _tasks(client, analyze_task, scattered, (config, chunk), done)
-    else:  # with each chunk's static trials
-        scattered = [client.scatter((p, s), hash=False) for p, s in zip(parts, statics)]
-        _tasks(client, _analyze_part, scattered, (config, chunk), done)
+    # each chunk's trials and static trials once, not in the task graph
+    scattered = [client.scatter((p, s), hash=False) for p, s in zip(parts, statics)]
+    _tasks(client, _analyze_part, scattered, (config, chunk), done)
     prepared, analyses, failed = [], [], {}
     for k in range(len(parts)):
         p, a, f = results[k]

@@ -56,8 +56,8 @@ def results():
     """Random states (ball in hand and released, random torques) and 20 frames of the synthetic pitch from
     -200 to +100 ms (ball in hand before release; the exact state of :func:`synthetic_pitch`, torques by its
     inverse dynamics), all in one compiled batch. The model is closed over, as the pipeline's stages see theirs
-    (its 0 / +-1 entries folded: the program compiles in about two thirds of the time of one that takes the
-    model as an argument)."""
+    (its 0 / +-1 entries folded, so the program is smaller and compiles faster than one that takes the model as an
+    argument)."""
     rng = np.random.default_rng(2008)
     q, qd, tau = random_states(rng, 20)
     t = np.r_[np.linspace(-0.2, -0.002, 14), np.linspace(0.0, 0.1, 6)]

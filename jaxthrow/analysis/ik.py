@@ -112,9 +112,8 @@ def solve_frame(model: Model, x, w, q_init, iterations: int = ITERATIONS, tol: f
     """
     sw = jnp.sqrt(w)[:, None]
 
-    def residual(
-        q,
-    ):  # no rows for the coordinates without weights (c None): the 13-DOF fit's program unchanged
+    # no rows for the coordinates without weights (c None): the 13-DOF fit's program unchanged
+    def residual(q):
         r = (sw * (marker_positions(model, q) - x)).ravel()
         return r if c is None else jnp.concatenate([r, jnp.sqrt(c) * q])
 

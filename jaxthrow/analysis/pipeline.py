@@ -194,13 +194,17 @@ def _lab_markers(config: Config, mp: MarkerMapping, where: str) -> bool:
     return config.ik_markers == "lab" or (config.ik_markers == "auto" and bool(mp.lab_markers))
 
 
+def _filter_frames(config: Config) -> int:
+    """The fewest frames the zero-lag filter takes (its padding)."""
+    return max(3 * (config.order + 1) + 1, 4)
+
+
 def _filter_settings(where: str, n_frames: int, fs: float, config: Config) -> tuple[tuple, float | None]:
     """The filter's residual-analysis grid and fixed cutoff (``None``: residual analysis) for a trial of
     ``n_frames`` at ``fs`` Hz; ``ValueError`` naming ``where`` for a trial too short to filter or a cutoff at or
     above Nyquist."""
-    need = 3 * (config.order + 1) + 1
-    if n_frames < max(need, 4):
-        raise ValueError(f"{where}: {n_frames} frames; filtering needs at least {max(need, 4)}")
+    if n_frames < _filter_frames(config):
+        raise ValueError(f"{where}: {n_frames} frames; filtering needs at least {_filter_frames(config)}")
     grid = config.fc_grid(fs)
     if config.cutoff_hz == "residual" and grid[-1] >= fs / 2:
         raise ValueError(
@@ -212,6 +216,28 @@ def _filter_settings(where: str, n_frames: int, fs: float, config: Config) -> tu
             f"{where}: filter.cutoff_hz = {config.cutoff_hz} Hz, not below Nyquist {fs / 2:g} Hz"
         )
     return grid, None if config.cutoff_hz == "residual" else float(config.cutoff_hz)
+
+
+def _marker_array(vm, names) -> np.ndarray:
+    """The mapped markers ``vm`` (:func:`jaxthrow.mapping.map_markers`) named ``names`` (the seven virtual ones,
+    then lab markers) as one array ``(T, len(names), 3)``."""
+    return np.stack([vm.markers[n] for n in HIRASHIMA_MARKERS] + [vm.lab[n] for n in names[7:]], axis=1)
+
+
+def _first_model(X, mass: float, config: Config, lab: bool):
+    """``(virtual, model)``: the seven virtual markers of ``X (T, 7 + nl, 3)`` by name, and the subject's model
+    from them (:func:`jaxthrow.models.hirashima2008_from_markers`), with ``elbow_VV`` where ``lab`` markers are
+    fitted and ``ik.elbow_varus_sd_deg`` > 0: the start of the subject calibration."""
+    virtual = dict(zip(HIRASHIMA_MARKERS, np.moveaxis(X[:, :7], 1, 0)))
+    model = hirashima2008_from_markers(
+        virtual,
+        mass,
+        bsip=config.bsip,
+        sex=config.sex,
+        ball_mass=config.ball_mass_kg,
+        elbow_varus=lab and config.elbow_varus_sd_deg > 0,
+    )
+    return virtual, model
 
 
 def prepare(trial: Trial, config: Config = Config(), *, static: Trial | None = None) -> Prepared:
@@ -244,7 +270,7 @@ def prepare(trial: Trial, config: Config = Config(), *, static: Trial | None = N
     trial, hand, filled, first = fill_and_place_gaps(trial, mp, hand, config)
     vm = map_markers(trial, hand, mapping=mp)
     names = HIRASHIMA_MARKERS + (tuple(vm.lab) if lab else ())
-    X = np.stack([vm.markers[n] for n in HIRASHIMA_MARKERS] + [vm.lab[n] for n in names[7:]], axis=1)
+    X = _marker_array(vm, names)
     fs = float(trial.rate)
     grid, cutoff = _filter_settings(where, trial.n_frames, fs, config)
     Xf, fc = _filter(X, cutoff, fs, grid, config.order, where)
@@ -277,15 +303,7 @@ def prepare(trial: Trial, config: Config = Config(), *, static: Trial | None = N
             f"{t[0]:.3f} .. {t[-1]:.3f} s"
         )
     Xw = np.asarray(_resample(t, Xf, grid, where)[0])
-    virtual = dict(zip(HIRASHIMA_MARKERS, np.moveaxis(Xw[:, :7], 1, 0)))
-    model = hirashima2008_from_markers(
-        virtual,
-        mass,
-        bsip=config.bsip,
-        sex=config.sex,
-        ball_mass=config.ball_mass_kg,
-        elbow_varus=lab and config.elbow_varus_sd_deg > 0,
-    )
+    virtual, model = _first_model(Xw, mass, config, lab)
     q0 = initial_poses(model, virtual)
     cal = None
     if lab:
@@ -533,7 +551,7 @@ def _calibrate_static(static: Trial, lab: tuple, handedness: str, config: Config
     trial = _static_frames(static, mp, handedness, config)
     vm = map_markers(trial, handedness, mapping=mp, toward_target=False)
     names = HIRASHIMA_MARKERS + tuple(lab_name(m.name) for m in lab)
-    X = np.stack([vm.markers[n] for n in HIRASHIMA_MARKERS] + [vm.lab[n] for n in names[7:]], axis=1)
+    X = _marker_array(vm, names)
     fs = float(trial.rate)
     grid, cutoff = _filter_settings(where, trial.n_frames, fs, config)
     Xf = np.asarray(_filter(X, cutoff, fs, grid, config.order, where)[0])
@@ -545,15 +563,7 @@ def _calibrate_static(static: Trial, lab: tuple, handedness: str, config: Config
             f"(its range over the {trial.n_frames} frames used), more than {STATIC_RANGE_MM:.0f} mm; give a trial "
             "of the subject standing still in one pose"
         )
-    virtual = dict(zip(HIRASHIMA_MARKERS, np.moveaxis(Xf[:, :7], 1, 0)))
-    model = hirashima2008_from_markers(
-        virtual,
-        body_mass,
-        bsip=config.bsip,
-        sex=config.sex,
-        ball_mass=config.ball_mass_kg,
-        elbow_varus=config.elbow_varus_sd_deg > 0,
-    )
+    virtual, model = _first_model(Xf, body_mass, config, True)
     idx = _calibration_frames(len(Xf), config)
     q_init = initial_poses(model, {n: x[idx] for n, x in virtual.items()})
     guess, sd, weights, names = _calibration_guess(model, Xf[idx], q_init, lab, config)
@@ -586,7 +596,7 @@ def _static_frames(static: Trial, mp: MarkerMapping, handedness: str, config: Co
     first = max([g.last + 1 for g in left if g.first == 0], default=0)
     end = min([g.first for g in left if g.last == trial.n_frames - 1], default=trial.n_frames)
     n = max(0, end - first)
-    least = max(config.calibration_frames, 3 * (config.order + 1) + 1, 4)
+    least = max(config.calibration_frames, _filter_frames(config))
     if n < least:
         raise ValueError(
             f"{where}: the static trial has {n} frames with every marker the mapping needs ({n / trial.rate:.3f} s "
